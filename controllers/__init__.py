@@ -1,0 +1,1 @@
+"""Controller synthesis (LMI designs), reference controllers and independent certificates."""

@@ -1,0 +1,1 @@
+"""The paper's experiments, each returning our numbers beside the paper's."""

@@ -1,0 +1,120 @@
+"""Ride and limit metrics, in one place: RMS, peaks, hard-limit ratios, ISO 2631-1 Wk.
+
+Time-series format (shared by the linear twin, the physics model and the runner):
+a mapping of column name -> 1-D array, all SI and measured from the static
+equilibrium: ``t`` (s), ``road_height`` (m), ``body_acc`` (m/s^2), ``susp_defl``
+(xs-xu, m), ``motor_defl`` (xd-xu, m; absent without DVA), ``tyre_defl`` (xu-xg, m),
+``dynamic_tyre_load`` (tyre force minus static load, N, + = more compression),
+``bearing_force`` (z2 row 3, N), ``u_cmd`` and ``u_applied`` (N, + pushes the body up).
+
+Hard-limit ratios (a value above 1 violates the limit):
+``stroke = max|susp_defl| / zmax``, ``tyre_load = max|dynamic_tyre_load| / static load``,
+``bearing = max|bearing_force| / Fmax``, ``actuator = max|u_applied| / umax``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import scipy.signal
+
+from testbed.vehicle import Vehicle
+
+#: signals reported by name, in table order, with their units.
+SIGNALS = {
+    "body_acc": "m/s^2",
+    "susp_defl": "m",
+    "motor_defl": "m",
+    "dynamic_tyre_load": "N",
+    "bearing_force": "N",
+    "u_applied": "N",
+}
+
+# ISO 2631-1:1997 Annex A, weighting Wk (vertical, seated): corner frequencies (Hz)
+# and quality factors of the band limit, a-v transition and upward step.
+_WK = dict(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35, q6=0.91)
+
+
+def rms(x: np.ndarray) -> float:
+    """Root mean square of the samples."""
+    x = np.asarray(x, dtype=float)
+    return float(np.sqrt(np.mean(x**2)))
+
+
+def peak(x: np.ndarray) -> float:
+    """Largest magnitude of the samples."""
+    return float(np.max(np.abs(x)))
+
+
+def wk_tf() -> tuple[np.ndarray, np.ndarray]:
+    """ISO 2631-1 Wk as a continuous transfer function ``(num, den)`` in s (rad/s)."""
+    w = {k: 2 * np.pi * v for k, v in _WK.items() if k.startswith("f")}
+    q4, q5, q6 = _WK["q4"], _WK["q5"], _WK["q6"]
+    # band limit: 2nd-order Butterworth high pass at f1 and low pass at f2
+    hh = ([1, 0, 0], [1, np.sqrt(2) * w["f1"], w["f1"] ** 2])
+    hl = ([w["f2"] ** 2], [1, np.sqrt(2) * w["f2"], w["f2"] ** 2])
+    # acceleration-velocity transition
+    ht = ([w["f4"] ** 2 / w["f3"], w["f4"] ** 2], [1, w["f4"] / q4, w["f4"] ** 2])
+    # upward step; the standard's (w5/w6)^2 factor cancels once both are monic in s
+    hs = ([1, w["f5"] / q5, w["f5"] ** 2], [1, w["f6"] / q6, w["f6"] ** 2])
+    num, den = np.array([1.0]), np.array([1.0])
+    for b, a in (hh, hl, ht, hs):
+        num, den = np.polymul(num, b), np.polymul(den, a)
+    return num, den
+
+
+def wk_gain(f: np.ndarray) -> np.ndarray:
+    """|Wk| at frequencies ``f`` (Hz)."""
+    num, den = wk_tf()
+    s = 2j * np.pi * np.asarray(f, dtype=float)
+    return np.abs(np.polyval(num, s) / np.polyval(den, s))
+
+
+def wk_statespace() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Wk as ``(A, B, C, D)``, for exact stationary RMS by a Lyapunov equation."""
+    return scipy.signal.tf2ss(*wk_tf())
+
+
+def wk_weighted_rms(acc: np.ndarray, dt: float) -> float:
+    """Wk-weighted RMS (m/s^2) of an acceleration record sampled every ``dt`` s.
+
+    Weighting in the frequency domain (the record taken as one period), which is
+    exact at every FFT bin; ISO 2631-1 allows frequency-domain weighting.
+    """
+    acc = np.asarray(acc, dtype=float)
+    spec = np.fft.rfft(acc)
+    f = np.fft.rfftfreq(acc.size, dt)
+    weighted = np.fft.irfft(spec * wk_gain(f), n=acc.size)
+    return rms(weighted)
+
+
+def limit_ratios(peaks: Mapping[str, float], vehicle: Vehicle) -> dict[str, float]:
+    """Each hard limit's ratio from signal peaks (keys as in :data:`SIGNALS`)."""
+    lim = vehicle.limits
+    out = {
+        "stroke": peaks["susp_defl"] / lim.zmax,
+        "tyre_load": peaks["dynamic_tyre_load"] / vehicle.static_tyre_load(),
+        "bearing": peaks["bearing_force"] / lim.Fmax,
+    }
+    if "u_applied" in peaks:
+        out["actuator"] = peaks["u_applied"] / lim.umax
+    return out
+
+
+def series_metrics(series: Mapping[str, np.ndarray], vehicle: Vehicle) -> dict:
+    """RMS and peak of every signal present, limit ratios and the Wk-weighted RMS.
+
+    Returns ``{"rms": {...}, "peak": {...}, "limits": {...}, "limits_ok": bool,
+    "body_acc_wk_rms": float}``; signals missing from ``series`` are skipped.
+    """
+    names = [s for s in SIGNALS if s in series]
+    out = {
+        "rms": {s: rms(series[s]) for s in names},
+        "peak": {s: peak(series[s]) for s in names},
+    }
+    out["limits"] = limit_ratios(out["peak"], vehicle)
+    out["limits_ok"] = bool(all(v <= 1.0 for v in out["limits"].values()))
+    t = np.asarray(series["t"])
+    out["body_acc_wk_rms"] = wk_weighted_rms(series["body_acc"], float(t[1] - t[0]))
+    return out

@@ -1,0 +1,189 @@
+"""The linear quarter-car plant of Shao et al. (2019), eqs. (1)-(8), with named signals.
+
+    x' = A x + B1 w + B2 u        w = xg' (road velocity, m/s), u = actuator force (N)
+    z1 = C1 x + D1 u              body acceleration xs'' (m/s^2), the H-infinity output
+    z2 = C2 x + D2 u              constrained outputs, |z2_i| <= z2_limits_i
+    y  = Cy x                     measured outputs
+
+State order (DESIGN.md section 1; the order the paper's printed A encodes):
+``x = [xs-xu, xs', xd-xu, xd', xu-xg, xu']`` with the DVA, ``[xs-xu, xs', xu-xg, xu']``
+without it (IWM-EV: the motor rigid on the wheel, unsprung mass mu + md).
+Displacements are measured upward from the static equilibrium; ``u > 0`` pushes
+the sprung mass up and the wheel down.
+
+z2 rows: suspension stroke ``xs-xu`` (limit zmax); ``kt (xu-xg)`` (limit: the static
+tyre load (ms+mu+md) g, i.e. the wheel keeps contact); the motor-bearing dynamic force
+``ks(xs-xu)+cs(xs'-xu')+kd(xd-xu)+cd(xd'-xu')+u`` (limit Fmax; without the DVA the
+kd, cd terms are absent).
+
+Measured outputs (``measured=``): ``"deflections"`` (default; the text of section 4:
+suspension, motor and tyre deflections) or ``"paper"`` (the printed
+``Cy = diag[0 1 1 0 1 0]``: body velocity, motor and tyre deflections).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from testbed.errors import TestbedError
+from testbed.vehicle import Vehicle
+
+MEASURED_CHOICES = {
+    "deflections": ("susp_defl", "motor_defl", "tyre_defl"),
+    "paper": ("body_vel", "motor_defl", "tyre_defl"),
+}
+
+#: name -> (meaning, unit) of every state either variant can have.
+STATE_INFO = {
+    "susp_defl": ("suspension deflection xs-xu", "m"),
+    "body_vel": ("sprung mass velocity xs'", "m/s"),
+    "motor_defl": ("motor deflection xd-xu", "m"),
+    "motor_vel": ("motor velocity xd'", "m/s"),
+    "tyre_defl": ("tyre deflection xu-xg", "m"),
+    "wheel_vel": ("unsprung mass velocity xu'", "m/s"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Signal:
+    """A named linear output ``C x + Du u`` (shapes (n,), scalar) in ``unit``."""
+
+    name: str
+    C: np.ndarray
+    Du: float
+    unit: str
+    meaning: str
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearPlant:
+    """A generic LTI plant for the designs: matrices, names and limits.
+
+    Shapes: A (n, n), B1 (n, 1), B2 (n, 1), C1 (1, n), D1 (1, 1), C2 (p, n),
+    D2 (p, 1), Cy (m, n), z2_limits (p,). ``signals`` holds named physical outputs
+    (``"body_acc"``, ``"susp_defl"``, ...) for metrics and reports.
+    """
+
+    A: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    C1: np.ndarray
+    D1: np.ndarray
+    C2: np.ndarray
+    D2: np.ndarray
+    Cy: np.ndarray
+    z2_limits: np.ndarray
+    umax: float
+    states: tuple[str, ...]
+    z2_names: tuple[str, ...]
+    y_names: tuple[str, ...]
+    signals: dict[str, Signal]
+    description: str = ""
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+    def state_index(self, name: str) -> int:
+        try:
+            return self.states.index(name)
+        except ValueError:
+            raise TestbedError(f"unknown state {name!r}; this plant has {list(self.states)}", "state")
+
+    def signal(self, name: str) -> Signal:
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise TestbedError(
+                f"unknown signal {name!r}; accepted: {', '.join(self.signals)}", "signal"
+            ) from None
+
+    def to_json_dict(self) -> dict:
+        """The matrices as nested lists, with the names (``testbed model --json``)."""
+        out: dict = {"description": self.description, "states": list(self.states)}
+        for key in ("A", "B1", "B2", "C1", "D1", "C2", "D2", "Cy"):
+            out[key] = getattr(self, key).tolist()
+        out |= {
+            "z2": list(self.z2_names),
+            "z2_limits": self.z2_limits.tolist(),
+            "y": list(self.y_names),
+            "umax": self.umax,
+            "units": {s: STATE_INFO[s][1] for s in self.states},
+        }
+        return out
+
+
+def quarter_car(vehicle: Vehicle, dva: bool = True, measured: str = "deflections") -> LinearPlant:
+    """Build the paper's plant for ``vehicle`` (DVA-EV, or IWM-EV with ``dva=False``)."""
+    if measured not in MEASURED_CHOICES:
+        raise TestbedError(
+            f"unknown measured-output choice {measured!r}; accepted: {', '.join(MEASURED_CHOICES)}",
+            "measured",
+        )
+    v = vehicle
+    ms, ks, cs, kt = v.ms, v.ks, v.cs, v.kt
+    if dva:
+        states = ("susp_defl", "body_vel", "motor_defl", "motor_vel", "tyre_defl", "wheel_vel")
+        mu, md, kd, cd = v.mu, v.md, v.kd, v.cd
+    else:
+        states = ("susp_defl", "body_vel", "tyre_defl", "wheel_vel")
+        mu, md, kd, cd = v.mu + v.md, 0.0, 0.0, 0.0
+    n = len(states)
+    i = {s: k for k, s in enumerate(states)}
+    zs, vs, zt, vu = i["susp_defl"], i["body_vel"], i["tyre_defl"], i["wheel_vel"]
+
+    # Force rows as functions of the state: suspension force on the body (without u),
+    # mount force on the motor.
+    f_susp = np.zeros(n)
+    f_susp[zs], f_susp[vs], f_susp[vu] = -ks, -cs, cs
+    f_mount = np.zeros(n)
+    if dva:
+        zd, vd = i["motor_defl"], i["motor_vel"]
+        f_mount[zd], f_mount[vd], f_mount[vu] = -kd, -cd, cd
+    f_tyre = np.zeros(n)  # tyre force on the wheel, kt (xg - xu)
+    f_tyre[zt] = -kt
+
+    A = np.zeros((n, n))
+    A[zs, vs], A[zs, vu] = 1.0, -1.0
+    A[vs] = f_susp / ms
+    A[zt, vu] = 1.0
+    A[vu] = (f_tyre - f_susp - f_mount) / mu
+    if dva:
+        A[zd, vd], A[zd, vu] = 1.0, -1.0
+        A[vd] = f_mount / md
+    B1 = np.zeros((n, 1))
+    B1[zt, 0] = -1.0
+    B2 = np.zeros((n, 1))
+    B2[vs, 0], B2[vu, 0] = 1.0 / ms, -1.0 / mu
+
+    C1 = (f_susp / ms)[None, :]
+    D1 = np.array([[1.0 / ms]])
+    bearing = -f_susp - f_mount  # ks(xs-xu)+cs(xs'-xu')+kd(xd-xu)+cd(xd'-xu'), plus u
+    C2 = np.vstack([np.eye(n)[zs], -f_tyre, bearing]) + 0.0  # + 0.0: no "-0" in JSON
+    D2 = np.array([[0.0], [0.0], [1.0]])
+    z2_limits = np.array([v.limits.zmax, v.static_tyre_load(dva), v.limits.Fmax])
+
+    y_names = tuple(s for s in MEASURED_CHOICES[measured] if s in i)
+    Cy = np.eye(n)[[i[s] for s in y_names]]
+
+    signals = {
+        "body_acc": Signal("body_acc", C1[0], float(D1[0, 0]), "m/s^2", "body acceleration xs''"),
+        "susp_defl": Signal("susp_defl", C2[0], 0.0, "m", "suspension stroke xs-xu"),
+        "dynamic_tyre_load": Signal(
+            "dynamic_tyre_load", f_tyre, 0.0, "N", "tyre force minus static load, + = compression"
+        ),
+        "bearing_force": Signal("bearing_force", C2[2], 1.0, "N", "motor-bearing dynamic force"),
+        "tyre_defl": Signal("tyre_defl", np.eye(n)[zt], 0.0, "m", "tyre deflection xu-xg"),
+        "u": Signal("u", np.zeros(n), 1.0, "N", "applied actuator force"),
+    }
+    if dva:
+        signals["motor_defl"] = Signal("motor_defl", np.eye(n)[zd], 0.0, "m", "motor deflection xd-xu")
+    return LinearPlant(
+        A=A, B1=B1, B2=B2, C1=C1, D1=D1, C2=C2, D2=D2, Cy=Cy, z2_limits=z2_limits,
+        umax=v.limits.umax, states=states,
+        z2_names=("susp_defl", "tyre_force_dyn", "bearing_force"), y_names=y_names,
+        signals=signals,
+        description=f"{v.name} quarter car, {'DVA-EV' if dva else 'IWM-EV'}, measured={measured}",
+    )

@@ -1,0 +1,188 @@
+"""The vehicle definition: one TOML file, typed and validated.
+
+Every part of the testbed (linear plant, MJCF model, controller designs, reports)
+reads the quarter car from a :class:`Vehicle`; no parameter is typed twice.
+
+    v = load_vehicle()                 # the shipped Shao et al. (2019) car
+    v = load_vehicle("my_car.toml")    # a user's own file, same schema
+    v.ks, v.limits.zmax, v.static_tyre_load(dva=True)
+
+Schema (all values SI and strictly positive; every key required, no others):
+``[mass] ms mu md``, ``[suspension] ks cs``, ``[dva] kd cd``, ``[tyre] kt``,
+``[limits] zmax umax Fmax``, ``[environment] g``, plus a top-level ``name``.
+The IWM-EV variant (motor rigid on the wheel) is not a second file: it is the
+same car with ``md`` added to ``mu`` (see :func:`testbed.plant.quarter_car`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from testbed.errors import TestbedError
+
+#: section -> key -> (meaning, unit). The single source of the schema.
+SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
+    "mass": {
+        "ms": ("sprung mass", "kg"),
+        "mu": ("unsprung mass (tyre and rim)", "kg"),
+        "md": ("in-wheel motor mass", "kg"),
+    },
+    "suspension": {
+        "ks": ("suspension stiffness", "N/m"),
+        "cs": ("suspension damping", "N s/m"),
+    },
+    "dva": {
+        "kd": ("motor mount stiffness", "N/m"),
+        "cd": ("motor mount damping", "N s/m"),
+    },
+    "tyre": {"kt": ("tyre vertical stiffness", "N/m")},
+    "limits": {
+        "zmax": ("suspension stroke limit", "m"),
+        "umax": ("actuator force limit", "N"),
+        "Fmax": ("motor-bearing dynamic force limit", "N"),
+    },
+    "environment": {"g": ("gravitational acceleration", "m/s^2")},
+}
+
+SHIPPED = "shao2019"
+
+
+@dataclasses.dataclass(frozen=True)
+class Limits:
+    """Hard limits of section 5.2: stroke (m), actuator force (N), bearing force (N)."""
+
+    zmax: float
+    umax: float
+    Fmax: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Vehicle:
+    """A validated quarter car (SI units). Build it with :func:`load_vehicle`."""
+
+    name: str
+    ms: float
+    mu: float
+    md: float
+    ks: float
+    cs: float
+    kd: float
+    cd: float
+    kt: float
+    g: float
+    limits: Limits
+
+    def static_tyre_load(self, dva: bool = True) -> float:
+        """Static tyre force (ms + mu + md) g, N. The motor is on the wheel either way."""
+        del dva  # the motor's weight reaches the road with or without the DVA
+        return (self.ms + self.mu + self.md) * self.g
+
+    def replace(self, **values: float) -> "Vehicle":
+        """A copy with some parameters changed (``zmax=...`` etc. go to limits), re-validated."""
+        data = self.to_dict()
+        for key, value in values.items():
+            section = _section_of(key)
+            if section is None:
+                raise TestbedError(f"unknown vehicle parameter {key!r}; accepted: {_all_keys()}", key)
+            data[section][key] = value
+        return vehicle_from_dict(data, source="<replace>")
+
+    def to_dict(self) -> dict:
+        """The TOML structure of this vehicle (round-trips through :func:`vehicle_from_dict`)."""
+        flat = dataclasses.asdict(self) | dataclasses.asdict(self.limits)
+        out: dict = {"name": self.name}
+        for section, keys in SCHEMA.items():
+            out[section] = {k: float(flat[k]) for k in keys}
+        return out
+
+    def to_toml(self) -> str:
+        """TOML text with units as comments, loadable by :func:`load_vehicle`."""
+        lines = [f'name = "{self.name}"']
+        data = self.to_dict()
+        for section, keys in SCHEMA.items():
+            lines += ["", f"[{section}]"]
+            for key, (meaning, unit) in keys.items():
+                lines.append(f"{key} = {data[section][key]!r}  # {meaning}, {unit}")
+        return "\n".join(lines) + "\n"
+
+
+def _section_of(key: str) -> str | None:
+    return next((s for s, keys in SCHEMA.items() if key in keys), None)
+
+
+def _all_keys() -> str:
+    return ", ".join(f"{s}.{k}" for s, keys in SCHEMA.items() for k in keys)
+
+
+def vehicle_from_dict(data: dict, source: str = "<dict>") -> Vehicle:
+    """Validate a parsed vehicle TOML and build a :class:`Vehicle`.
+
+    Raises:
+        TestbedError: naming ``source`` and the field for a missing, unknown,
+            non-numeric or non-positive entry.
+    """
+    if not isinstance(data, dict):
+        raise TestbedError(f"{source}: a vehicle must be a table of sections", None)
+    unknown = sorted(set(data) - set(SCHEMA) - {"name"})
+    if unknown:
+        raise TestbedError(
+            f"{source}: unknown section or key {unknown[0]!r}; accepted: name, "
+            + ", ".join(f"[{s}]" for s in SCHEMA),
+            unknown[0],
+        )
+    values: dict[str, float] = {}
+    for section, keys in SCHEMA.items():
+        table = data.get(section)
+        if not isinstance(table, dict):
+            raise TestbedError(
+                f"{source}: missing section [{section}] with keys {', '.join(keys)}", section
+            )
+        extra = sorted(set(table) - set(keys))
+        if extra:
+            raise TestbedError(
+                f"{source}: unknown key {section}.{extra[0]}; accepted in [{section}]: "
+                + ", ".join(keys),
+                f"{section}.{extra[0]}",
+            )
+        for key, (meaning, unit) in keys.items():
+            field = f"{section}.{key}"
+            if key not in table:
+                raise TestbedError(f"{source}: missing {field} ({meaning}, {unit})", field)
+            value = table[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise TestbedError(
+                    f"{source}: {field} must be a number in {unit}, got {value!r}", field
+                )
+            if not value > 0 or value == float("inf"):
+                raise TestbedError(
+                    f"{source}: {field} ({meaning}) must be positive and finite, got {value!r} {unit}",
+                    field,
+                )
+            values[key] = float(value)
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str):
+        raise TestbedError(f"{source}: name must be a string, got {name!r}", "name")
+    limits = Limits(values.pop("zmax"), values.pop("umax"), values.pop("Fmax"))
+    return Vehicle(name=name, limits=limits, **values)
+
+
+def load_vehicle(path: str | Path | None = None) -> Vehicle:
+    """Load and validate a vehicle TOML; ``None`` gives the shipped Shao et al. car."""
+    if path is None:
+        text = resources.files("testbed.vehicles").joinpath(f"{SHIPPED}.toml").read_text()
+        source = f"{SHIPPED}.toml"
+    else:
+        path = Path(path)
+        source = str(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise TestbedError(f"cannot read vehicle file {source}: {exc.strerror}", "vehicle") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise TestbedError(f"{source}: not valid TOML: {exc}", "vehicle") from exc
+    return vehicle_from_dict(data, source)

@@ -1,0 +1,43 @@
+"""Metrics: ISO 2631-1 Wk against the standard's table, RMS and limit ratios."""
+
+import numpy as np
+import pytest
+
+from testbed.metrics import limit_ratios, series_metrics, wk_gain, wk_weighted_rms
+
+# ISO 2631-1:1997 Table 3, Wk (x 1000) at one-third-octave band centres
+ISO_WK_TABLE = {
+    0.1: 31.2, 0.2: 121, 0.5: 418, 1.0: 482, 2.0: 531, 4.0: 967, 5.0: 1039, 6.3: 1054,
+    8.0: 1036, 10.0: 988, 12.5: 902, 16.0: 768, 20.0: 636, 31.5: 405, 50.0: 246, 80.0: 132,
+}
+
+
+@pytest.mark.parametrize("f, expected", ISO_WK_TABLE.items())
+def test_wk_gain_matches_iso_table(f, expected):
+    exact_f = 10 ** (round(10 * np.log10(f)) / 10)  # the standard's exact band centre
+    # the table is rounded to 3 digits; it departs from the standard's own Annex A formula
+    # by up to 1.4 % (0.125 Hz, 80 Hz), so 2 % is the tightest bound both satisfy
+    assert wk_gain(exact_f) * 1000 == pytest.approx(expected, rel=0.02)
+
+
+def test_wk_weighted_rms_of_a_sine_is_gain_times_rms():
+    dt, f = 1e-3, 5.0
+    t = np.arange(0, 20, dt)
+    acc = 2.0 * np.sin(2 * np.pi * f * t)
+    assert wk_weighted_rms(acc, dt) == pytest.approx(2.0 / np.sqrt(2) * wk_gain(f), rel=1e-6)
+
+
+def test_limit_ratios(vehicle):
+    peaks = {"susp_defl": 0.025, "dynamic_tyre_load": vehicle.static_tyre_load(), "bearing_force": 600.0,
+             "u_applied": 3000.0}
+    r = limit_ratios(peaks, vehicle)
+    assert r == pytest.approx({"stroke": 0.5, "tyre_load": 1.0, "bearing": 0.2, "actuator": 1.5})
+
+
+def test_series_metrics_flags_a_violated_limit(vehicle):
+    t = np.arange(0, 1, 1e-3)
+    s = {"t": t, "body_acc": np.sin(t), "susp_defl": 0.06 * np.sin(t), "dynamic_tyre_load": 0 * t,
+         "bearing_force": 0 * t, "u_applied": 0 * t}
+    m = series_metrics(s, vehicle)
+    assert m["limits"]["stroke"] > 1 and m["limits_ok"] is False
+    assert m["rms"]["susp_defl"] == pytest.approx(0.06 * np.sqrt(np.mean(np.sin(t) ** 2)))
