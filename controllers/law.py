@@ -1,0 +1,196 @@
+"""The controller contract: what a design produces and what a simulation runs.
+
+Control laws (continuous time, SI; ``u`` in N, positive pushes the sprung mass up):
+
+* ``"output_feedback"`` (paper eqs. 9-10)::
+
+      xk' = Ak xk + Akd xk(t - d(t)) + Bk y,     u_d = Ck xk,     y = Cy x
+
+  ``Akd`` is zero for designs without delay (Corollary 1).
+* ``"state_feedback"``: ``u_d = K x`` (full plant state, in ``states`` order).
+* ``"passive"``: ``u_d = 0``.
+
+The actuator then applies ``u = lambda * u_d(t - d(t))`` (fault, delay, saturation:
+see the actuator chain of the simulation). A controller file is the JSON of
+:meth:`Controller.to_dict`; :func:`load_controller` validates it (kind, shapes,
+state order), so hand-written files are checked the same way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from testbed.errors import TestbedError
+
+KINDS = ("output_feedback", "state_feedback", "passive")
+CONTROL_LAW = {
+    "output_feedback": "xk' = Ak xk + Akd xk(t - d(t)) + Bk y; u_d = Ck xk; y = Cy x; u = lambda u_d(t - d(t)); u > 0 pushes the sprung mass up",
+    "state_feedback": "u_d = K x; u = lambda u_d(t - d(t)); u > 0 pushes the sprung mass up",
+    "passive": "u_d = 0",
+}
+_MATRICES = ("Ak", "Akd", "Bk", "Ck", "K", "Cy")
+
+
+@dataclasses.dataclass
+class Controller:
+    """A controller for a plant with state order ``states``.
+
+    Shapes (n plant states, m measurements, nk controller states):
+    Ak, Akd (nk, nk); Bk (nk, m); Ck (1, nk); Cy (m, n); K (1, n).
+    ``design`` holds every option of the design that produced it, ``certificate``
+    the independent verification (``controllers`` verification module), ``versions``
+    the package versions used.
+    """
+
+    kind: str
+    name: str
+    states: tuple[str, ...]
+    Ak: np.ndarray | None = None
+    Akd: np.ndarray | None = None
+    Bk: np.ndarray | None = None
+    Ck: np.ndarray | None = None
+    Cy: np.ndarray | None = None
+    K: np.ndarray | None = None
+    y_names: tuple[str, ...] = ()
+    gamma: float | None = None
+    design: dict[str, Any] = dataclasses.field(default_factory=dict)
+    certificate: dict[str, Any] | None = None
+    versions: dict[str, str] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        self.states = tuple(self.states)
+        self.y_names = tuple(self.y_names)
+        for key in _MATRICES:
+            value = getattr(self, key)
+            if value is not None:
+                setattr(self, key, np.atleast_2d(np.asarray(value, dtype=float)))
+        self.validate()
+
+    @property
+    def order(self) -> int:
+        """Number of controller states nk (0 unless output feedback)."""
+        return 0 if self.Ak is None else self.Ak.shape[0]
+
+    def validate(self) -> None:
+        """Check kind and shapes; raises TestbedError naming the field."""
+        if self.kind not in KINDS:
+            raise TestbedError(f"controller kind {self.kind!r} unknown; accepted: {', '.join(KINDS)}", "kind")
+        n = len(self.states)
+        if self.kind == "state_feedback":
+            _shape("K", self.K, (1, n))
+        elif self.kind == "output_feedback":
+            if self.Ak is None or self.Ak.ndim != 2 or self.Ak.shape[0] != self.Ak.shape[1]:
+                raise TestbedError("controller Ak must be a square matrix", "Ak")
+            nk = self.Ak.shape[0]
+            if self.Cy is None:
+                raise TestbedError("output-feedback controller needs Cy", "Cy")
+            m = self.Cy.shape[0]
+            _shape("Cy", self.Cy, (m, n))
+            _shape("Bk", self.Bk, (nk, m))
+            _shape("Ck", self.Ck, (1, nk))
+            if self.Akd is None:
+                self.Akd = np.zeros((nk, nk))
+            _shape("Akd", self.Akd, (nk, nk))
+        for key in _MATRICES:
+            value = getattr(self, key)
+            if value is not None and not np.all(np.isfinite(value)):
+                raise TestbedError(f"controller {key} has non-finite entries", key)
+
+    def check_plant(self, states: tuple[str, ...]) -> None:
+        """Refuse a controller designed for another state order or count."""
+        if tuple(states) != self.states:
+            raise TestbedError(
+                f"controller {self.name!r} was designed for states {list(self.states)}, "
+                f"but the plant has {list(states)}",
+                "controller.states",
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"kind": self.kind, "name": self.name, "control_law": CONTROL_LAW[self.kind],
+                               "states": list(self.states), "y": list(self.y_names)}
+        for key in _MATRICES:
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = value.tolist()
+        out |= {"gamma": self.gamma, "design": self.design, "certificate": self.certificate,
+                "versions": self.versions}
+        return _plain(out)
+
+    def save(self, path: str | Path) -> None:
+        """Write the JSON file atomically (a temporary file renamed into place)."""
+        path = Path(path)
+        text = json.dumps(self.to_dict(), indent=2)
+        fd, tmp = tempfile.mkstemp(dir=path.parent if path.parent.exists() else None, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(text + "\n")
+            os.replace(tmp, path)
+        except OSError as exc:
+            Path(tmp).unlink(missing_ok=True)
+            raise TestbedError(f"cannot write controller file {path}: {exc.strerror}", "out") from exc
+
+
+def _shape(key: str, value, shape: tuple[int, int]) -> None:
+    if value is None or value.shape != shape:
+        got = None if value is None else value.shape
+        raise TestbedError(f"controller {key} must have shape {shape}, got {got}", key)
+
+
+def _plain(obj):
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def controller_from_dict(data: dict[str, Any], source: str = "<dict>") -> Controller:
+    """Build and validate a Controller from its JSON structure."""
+    if not isinstance(data, dict):
+        raise TestbedError(f"{source}: a controller file must hold a JSON object", "controller")
+    known = {"kind", "name", "control_law", "states", "y", "gamma", "design", "certificate", "versions", *_MATRICES}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise TestbedError(f"{source}: unknown key {unknown[0]!r}; accepted: {', '.join(sorted(known))}", unknown[0])
+    for key in ("kind", "states"):
+        if key not in data:
+            raise TestbedError(f"{source}: missing {key!r}", key)
+    try:
+        return Controller(
+            kind=data["kind"], name=data.get("name", Path(source).stem), states=tuple(data["states"]),
+            y_names=tuple(data.get("y", ())), gamma=data.get("gamma"), design=data.get("design") or {},
+            certificate=data.get("certificate"), versions=data.get("versions") or {},
+            **{k: data[k] for k in _MATRICES if k in data},
+        )
+    except TestbedError as exc:
+        raise TestbedError(f"{source}: {exc}", exc.field) from exc
+    except (TypeError, ValueError) as exc:
+        raise TestbedError(f"{source}: malformed controller matrices: {exc}", "controller") from exc
+
+
+def load_controller(path: str | Path) -> Controller:
+    """Read and validate a controller JSON file."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise TestbedError(f"cannot read controller file {path}: {exc.strerror}", "controller") from exc
+    except json.JSONDecodeError as exc:
+        raise TestbedError(f"{path}: not valid JSON: {exc}", "controller") from exc
+    return controller_from_dict(data, str(path))
+
+
+def passive(states: tuple[str, ...]) -> Controller:
+    """The passive car (u_d = 0)."""
+    return Controller(kind="passive", name="passive", states=states)
