@@ -122,3 +122,17 @@ def test_limits_follow_vehicle(vehicle):
     p = quarter_car(vehicle)
     np.testing.assert_allclose(p.z2_limits, [0.05, 430 * 9.81, 3000])
     assert p.umax == 2000
+
+
+from hypothesis import given, settings, strategies as st
+
+_positive = st.floats(min_value=0.05, max_value=20.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(scale=st.lists(_positive, min_size=8, max_size=8), dva=st.booleans())
+def test_any_positive_passive_car_is_asymptotically_stable(vehicle, scale, dva):
+    keys = ("ms", "mu", "md", "ks", "cs", "kd", "cd", "kt")
+    car = vehicle.replace(**{k: getattr(vehicle, k) * s for k, s in zip(keys, scale)})
+    # a passive damped chain of masses on a tyre spring has no neutral or unstable mode
+    assert np.max(np.linalg.eigvals(quarter_car(car, dva=dva).A).real) < 0
