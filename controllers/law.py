@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from testbed.errors import TestbedError
+from testbed.report import to_jsonable
 
 KINDS = ("output_feedback", "state_feedback", "passive")
 CONTROL_LAW = {
@@ -121,7 +122,7 @@ class Controller:
                 out[key] = value.tolist()
         out |= {"gamma": self.gamma, "design": self.design, "certificate": self.certificate,
                 "versions": self.versions}
-        return _plain(out)
+        return to_jsonable(out)
 
     def save(self, path: str | Path) -> None:
         """Write the JSON file atomically (a temporary file renamed into place)."""
@@ -141,18 +142,6 @@ def _shape(key: str, value, shape: tuple[int, int]) -> None:
     if value is None or value.shape != shape:
         got = None if value is None else value.shape
         raise TestbedError(f"controller {key} must have shape {shape}, got {got}", key)
-
-
-def _plain(obj):
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
 
 
 def controller_from_dict(data: dict[str, Any], source: str = "<dict>") -> Controller:
