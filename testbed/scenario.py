@@ -1,0 +1,457 @@
+"""Scenario files: one TOML file describes one run of the testbed, validated strictly.
+
+    sc = load_scenario("scenarios/bump_60loss_cor1.toml")   # or a shipped name: "bump_60loss_cor1"
+    sc["actuator.thrust_loss"]                              # 0.6 (every key has a value)
+    sc2 = sc.with_overrides({"actuator.delay": 0.005})       # re-validated copy (sweeps use this)
+
+Every key of every section is listed in :data:`SCHEMA` (the single source of the
+format; ``docs/scenarios.md`` is generated from it by :func:`schema_markdown`, and a
+test checks the two agree). A key that is not in the schema, a value of the wrong type,
+out of range or not among the accepted choices raises :class:`TestbedError` naming the
+key, the file and (where the key appears in the text) the line, and saying what is
+accepted. Missing keys take their documented defaults, so ``Scenario.values`` is always
+complete.
+
+Units are SI, except speeds in km/h (``road.speed_kmh``) and the sample rate in Hz.
+Relative paths (``vehicle.file``, ``controller.file``) are resolved against the folder
+of the scenario file. ``actuator.thrust_loss`` is the fraction of thrust lost: the
+fault factor applied to the command is ``lambda = 1 - thrust_loss`` (the paper's "60 %
+thrust loss" is ``thrust_loss = 0.6``, lambda = 0.4).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from testbed.errors import TestbedError
+
+
+@dataclasses.dataclass(frozen=True)
+class Key:
+    """One scenario key: type, default, accepted values and meaning.
+
+    ``kind`` is one of ``"float"``, ``"int"``, ``"bool"``, ``"str"``, ``"path"``, ``"table"``.
+    ``low``/``high`` bound numbers (``low_open``/``high_open``: strict). ``default`` None
+    means "not set" (documented in ``none_means``).
+    """
+
+    kind: str
+    default: Any
+    doc: str
+    unit: str = ""
+    choices: tuple = ()
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    none_means: str = ""
+
+    def accepted(self) -> str:
+        """Human-readable description of the accepted values."""
+        if self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind in ("float", "int"):
+            word = "an integer" if self.kind == "int" else "a number"
+            parts = []
+            if self.low is not None:
+                parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
+            if self.high is not None:
+                parts.append(f"{'<' if self.high_open else '<='} {self.high:g}")
+            return word + (" " + " and ".join(parts) if parts else "") + (f" ({self.unit})" if self.unit else "")
+        return {"bool": "true or false", "str": "a string", "path": "a file path (string)",
+                "table": "a table of keyword options"}[self.kind]
+
+
+_POS = dict(low=0.0, low_open=True)
+_NONNEG = dict(low=0.0)
+
+#: section -> key -> Key. "" is the top level. The single source of the format.
+SCHEMA: dict[str, dict[str, Key]] = {
+    "": {
+        "name": Key("str", None, "name of the run (its output folder)", none_means="the file's stem"),
+        "description": Key("str", "", "free text, copied to metrics.json"),
+        "duration": Key("float", 3.0, "simulated time", "s", high=3600.0, **_POS),
+        "plant": Key("str", "both", "which plant runs: the MuJoCo physics model, the linear twin, or both "
+                     "side by side", choices=("physics", "linear", "both")),
+        "seed": Key("int", 0, "seed of the sensor noise (the road has its own, road.seed)", **_NONNEG),
+    },
+    "vehicle": {
+        "file": Key("path", None, "vehicle TOML (schema of testbed/vehicles/shao2019.toml)",
+                    none_means="the shipped Shao et al. car"),
+        "dva": Key("bool", True, "motor hung on the wheel as a DVA (DVA-EV); false: motor rigid on the wheel (IWM-EV)"),
+        "measured": Key("str", "deflections", "measured outputs y: the three deflections (text of section 4) "
+                        "or the paper's printed Cy", choices=("deflections", "paper")),
+    },
+    "road": {
+        "type": Key("str", "bump", "road profile: the bump of eq. (68) or an ISO 8608 random road",
+                    choices=("bump", "iso")),
+        "speed_kmh": Key("float", None, "forward speed", "km/h", high=300.0,
+                         none_means="25 for the bump, 40 for an ISO road (the paper's)", **_POS),
+        "length": Key("float", None, "road length laid out", "m", **_POS,
+                      none_means="the distance covered in the duration, plus 1 m"),
+        "height": Key("float", 0.1, "bump height a (bump only)", "m", high=1.0, **_POS),
+        "bump_length": Key("float", 2.0, "bump length l (bump only)", "m", high=100.0, **_POS),
+        "start": Key("float", 0.0, "distance from the start of the road to the bump (bump only)", "m", **_NONNEG),
+        "class": Key("str", "B", "ISO 8608 class (iso only)", choices=tuple("ABCDEFGH")),
+        "cutoff": Key("float", 0.011, "spatial cut-off n_c of the ISO filter (iso only)", "cycle/m", **_POS),
+        "noise": Key("str", "one-sided", "white-noise convention of the ISO filter (iso only)",
+                     choices=("one-sided", "unit-intensity")),
+        "seed": Key("int", 0, "seed of the random road (iso only)", **_NONNEG),
+    },
+    "controller": {
+        "type": Key("str", "passive", "passive car; a controller JSON file; one of the paper's quoted "
+                    "state-feedback gains; or a design synthesised on the fly (cached by its options)",
+                    choices=("passive", "file", "reference", "design")),
+        "file": Key("path", None, "controller JSON (type = \"file\"; format of controllers/law.py)"),
+        "gain": Key("str", None, "the paper's quoted gain (type = \"reference\")", choices=("Kfinite", "Kc")),
+        "design": Key("str", None, "synthesis method (type = \"design\"): Corollary 1, Theorem 1, state feedback",
+                      choices=("cor1", "thm1", "sf")),
+        "lambda_min": Key("float", 0.4, "lower end of the fault interval designed for (type = \"design\")",
+                          low=0.0, high=1.0, low_open=True),
+        "lambda_max": Key("float", 1.0, "upper end of the fault interval designed for (type = \"design\")",
+                          low=0.0, high=1.0, low_open=True),
+        "delay": Key("float", 0.0, "delay bound d designed for (type = \"design\"; thm1)", "s", high=1.0, **_NONNEG),
+        "mu": Key("float", 0.0, "delay-rate bound mu designed for (type = \"design\"; thm1)", low=0.0, high=1.0,
+                  high_open=True),
+        "constraints": Key("bool", True, "include the output and actuator constraint LMIs (type = \"design\")"),
+        "options": Key("table", None, "further keyword options passed to controllers.design as they are "
+                       "(type = \"design\"; checked by the design)", none_means="none"),
+        "rate_hz": Key("float", 1000.0, "sample rate of the controller", "Hz", high=1e6, **_POS),
+    },
+    "actuator": {
+        "delay": Key("float", 0.0, "input delay d(t) bound", "s", high=1.0, **_NONNEG),
+        "delay_profile": Key("str", "constant", "shape of d(t): constant at delay, or time-varying within "
+                             "[0, delay] with rate at most delay_rate", choices=("constant", "varying")),
+        "delay_rate": Key("float", 0.0, "rate bound mu of a varying delay (|d'(t)| <= mu)", low=0.0, high=1.0,
+                          high_open=True),
+        "thrust_loss": Key("float", 0.0, "fraction of thrust lost after the onset (lambda = 1 - thrust_loss)",
+                           low=0.0, high=1.0, high_open=True),
+        "fault_onset": Key("float", 0.0, "time at which the thrust loss starts", "s", **_NONNEG),
+        "saturation": Key("bool", True, "clip the applied force at the vehicle's umax"),
+    },
+    "physics": {
+        "tyre": Key("str", "force", "tyre model of the physics plant: exact one-sided force from the road "
+                    "surface, or an in-engine contact patch", choices=("force", "contact")),
+        "dt": Key("float", 1e-3, "physics step", "s", high=0.01, **_POS),
+        "integrator": Key("str", "RK4", "MuJoCo integrator", choices=("RK4", "Euler", "implicitfast")),
+        "one_sided_tyre": Key("bool", True, "linear twin: clip the tyre force at zero (lift-off), like the physics"),
+        "bump_stops": Key("bool", False, "physics: suspension travel stops at +-zmax"),
+        "sensor_noise": Key("float", 0.0, "standard deviation of the noise on each measured deflection", "m",
+                            **_NONNEG),
+    },
+    "outputs": {
+        "record": Key("bool", False, "write recording.rrd (Rerun); `testbed run --record` forces it on"),
+        "plots": Key("bool", True, "write PNG plots of the time responses"),
+        "series": Key("str", "csv", "format of the time series files", choices=("csv", "npz")),
+    },
+}
+
+_SECTION_DOCS = {
+    "": "top level",
+    "vehicle": "which car",
+    "road": "the road and the speed",
+    "controller": "the control law",
+    "actuator": "the actuator chain: command -> delay -> fault -> saturation",
+    "physics": "the plants' numerical options",
+    "outputs": "what the run folder holds",
+}
+
+SPEED_DEFAULT_KMH = {"bump": 25.0, "iso": 40.0}
+_ROAD_ONLY = {"bump": ("height", "bump_length", "start"), "iso": ("class", "cutoff", "noise", "seed")}
+
+
+def _dotted(section: str, key: str) -> str:
+    return f"{section}.{key}" if section else key
+
+
+def _line_of(text: str, section: str, key: str | None) -> int | None:
+    """Best-effort 1-based line of ``key`` in ``section`` of TOML ``text`` (None if not found)."""
+    lines = text.splitlines()
+    current = ""
+    header = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\-\" ]+?)\s*\]\s*(#.*)?$")
+    for no, line in enumerate(lines, 1):
+        m = header.match(line)
+        if m:
+            current = m.group(1).replace('"', "").replace(" ", "")
+            if key is None and current == section:
+                return no
+            continue
+        if key is None:
+            continue
+        m = re.match(r"^\s*([A-Za-z0-9_.\-\"]+)\s*=", line)
+        if not m:
+            continue
+        name = m.group(1).replace('"', "")
+        full = f"{current}.{name}" if current else name
+        if full == _dotted(section, key):
+            return no
+    if key is not None:  # a sub-table header such as [actuator.foo]
+        return _line_of(text, _dotted(section, key), None)
+    return None
+
+
+class _Source:
+    """Where a scenario came from, for error messages."""
+
+    def __init__(self, name: str, text: str | None):
+        self.name, self.text = name, text
+
+    def error(self, message: str, section: str, key: str | None) -> TestbedError:
+        field = _dotted(section, key) if key is not None else (section or None)
+        line = _line_of(self.text, section, key) if self.text is not None else None
+        where = f"{self.name}:{line}" if line else self.name
+        return TestbedError(f"{where}: {message}", field)
+
+
+def _check_value(src: _Source, section: str, key: str, spec: Key, value: Any) -> Any:
+    field = _dotted(section, key)
+
+    def bad(what: str) -> TestbedError:
+        return src.error(f"{field} {what}; accepted: {spec.accepted()}", section, key)
+
+    if spec.kind == "bool":
+        if not isinstance(value, bool):
+            raise bad(f"must be true or false, got {value!r}")
+        return value
+    if spec.kind in ("float", "int"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad(f"must be {'an integer' if spec.kind == 'int' else 'a number'}, got {value!r}")
+        if spec.kind == "int" and not isinstance(value, int):
+            raise bad(f"must be an integer, got {value!r}")
+        if not math.isfinite(value):
+            raise bad(f"must be finite, got {value!r}")
+        if spec.low is not None and (value <= spec.low if spec.low_open else value < spec.low):
+            raise bad(f"is out of range: {value!r}")
+        if spec.high is not None and (value >= spec.high if spec.high_open else value > spec.high):
+            raise bad(f"is out of range: {value!r}")
+        return float(value) if spec.kind == "float" else int(value)
+    if spec.kind in ("str", "path"):
+        if not isinstance(value, str):
+            raise bad(f"must be a string, got {value!r}")
+        if spec.choices and value not in spec.choices:
+            raise bad(f"is {value!r}")
+        return value
+    if spec.kind == "table":
+        if not isinstance(value, dict):
+            raise bad(f"must be a table, got {value!r}")
+        return value
+    raise AssertionError(spec.kind)
+
+
+def _check_consistency(src: _Source, v: dict, given: set) -> None:
+    """Cross-key rules: what each controller type needs, intervals, the delay profile."""
+    c = v["controller"]
+    needs = {"file": "file", "reference": "gain", "design": "design"}
+    if c["type"] in needs and c[needs[c["type"]]] is None:
+        key = needs[c["type"]]
+        raise src.error(f"controller.type = {c['type']!r} needs controller.{key} "
+                        f"({SCHEMA['controller'][key].accepted()})", "controller", "type")
+    for key in ("file", "gain", "design"):
+        if c[key] is not None and needs.get(c["type"]) != key:
+            raise src.error(f"controller.{key} is only used with controller.type = "
+                            f"{next(t for t, k in needs.items() if k == key)!r}, but type is {c['type']!r}",
+                            "controller", key)
+    if c["lambda_min"] > c["lambda_max"]:
+        raise src.error(f"controller.lambda_min ({c['lambda_min']}) must not exceed controller.lambda_max "
+                        f"({c['lambda_max']})", "controller", "lambda_min")
+    a = v["actuator"]
+    if a["delay_profile"] == "varying" and not (a["delay"] > 0 and a["delay_rate"] > 0):
+        raise src.error("actuator.delay_profile = 'varying' needs actuator.delay > 0 and actuator.delay_rate > 0",
+                        "actuator", "delay_profile")
+    if a["fault_onset"] >= v[""]["duration"] and a["thrust_loss"] > 0:
+        raise src.error(f"actuator.fault_onset ({a['fault_onset']} s) must be before the end of the run "
+                        f"(duration {v['']['duration']} s)", "actuator", "fault_onset")
+    r = v["road"]
+    for key in _ROAD_ONLY["iso" if r["type"] == "bump" else "bump"]:
+        if ("road", key) in given:
+            raise src.error(f"road.{key} does not apply to road.type = {r['type']!r}", "road", key)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: every key has a value (``values[section][key]``).
+
+    ``base_dir`` resolves relative paths; ``source`` names the file in messages.
+    """
+
+    values: dict
+    source: str = "<scenario>"
+    base_dir: Path = Path(".")
+
+    def __getitem__(self, dotted: str) -> Any:
+        section, key = _split(dotted)
+        return self.values[section][key]
+
+    @property
+    def name(self) -> str:
+        return self.values[""]["name"] or Path(self.source).stem
+
+    def path(self, dotted: str) -> Path | None:
+        """A path-valued key resolved against the scenario's folder."""
+        value = self[dotted]
+        if value is None:
+            return None
+        p = Path(value).expanduser()
+        return p if p.is_absolute() else self.base_dir / p
+
+    @property
+    def speed(self) -> float:
+        """Forward speed, m/s (the type's paper default when not set)."""
+        kmh = self["road.speed_kmh"]
+        return (kmh if kmh is not None else SPEED_DEFAULT_KMH[self["road.type"]]) / 3.6
+
+    @property
+    def road_length(self) -> float:
+        """Road length, m (the distance covered plus 1 m when not set)."""
+        length = self["road.length"]
+        return length if length is not None else self.speed * self["duration"] + 1.0
+
+    @property
+    def plants(self) -> tuple[str, ...]:
+        p = self["plant"]
+        return ("physics", "linear") if p == "both" else (p,)
+
+    def with_overrides(self, overrides: Mapping[str, Any], name: str | None = None) -> "Scenario":
+        """A re-validated copy with some dotted keys changed (``{"actuator.delay": 0.005}``)."""
+        data = self.to_toml_dict()
+        for dotted, value in overrides.items():
+            section, key = _split(dotted)
+            (data.setdefault(section, {}) if section else data)[key] = value
+        road = data["road"]
+        for key in _ROAD_ONLY["iso" if road["type"] == "bump" else "bump"]:
+            if f"road.{key}" not in overrides:
+                road.pop(key, None)
+        if name is not None:
+            data["name"] = name
+        return scenario_from_dict(data, source=self.source, base_dir=self.base_dir)
+
+    def to_toml_dict(self) -> dict:
+        """The explicit (non-None) values as a nested dict loadable by :func:`scenario_from_dict`."""
+        out: dict = {k: v for k, v in self.values[""].items() if v is not None}
+        for section in SCHEMA:
+            if section:
+                table = {k: v for k, v in self.values[section].items() if v is not None}
+                if section == "road":
+                    drop = _ROAD_ONLY["iso" if table["type"] == "bump" else "bump"]
+                    table = {k: v for k, v in table.items() if k not in drop}
+                out[section] = copy.deepcopy(table)
+        return out
+
+    def to_json(self) -> dict:
+        """Every value (None where unset), with paths resolved: the scenario as the run saw it."""
+        out = copy.deepcopy(self.values)
+        for dotted in ("vehicle.file", "controller.file"):
+            section, key = _split(dotted)
+            p = self.path(dotted)
+            out[section][key] = None if p is None else str(p.resolve())
+        top = out.pop("")
+        return {**top, "name": self.name, **out}
+
+    def digest(self) -> str:
+        """A stable hash of every value (paths resolved): equal digests mean the same run."""
+        text = json.dumps(self.to_json(), sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _split(dotted: str) -> tuple[str, str]:
+    section, _, key = dotted.rpartition(".")
+    if section not in SCHEMA or key not in SCHEMA[section]:
+        known = ", ".join(_dotted(s, k) for s, keys in SCHEMA.items() for k in keys)
+        raise TestbedError(f"unknown scenario key {dotted!r}; accepted: {known}", dotted)
+    return section, key
+
+
+def validate(data: Mapping[str, Any], source: str = "<scenario>", text: str | None = None) -> dict:
+    """Check a parsed scenario against :data:`SCHEMA`; return it complete (defaults filled).
+
+    Returns ``{section: {key: value}}`` with ``""`` for the top level. ``text`` (the TOML
+    source) lets messages give the line of the offending key.
+    """
+    src = _Source(source, text)
+    if not isinstance(data, Mapping):
+        raise src.error("a scenario must be a TOML table", "", None)
+    out = _validate_keys(src, data)
+    given = {("", k) for k in data if k in SCHEMA[""]}
+    given |= {(s, k) for s, t in data.items() if s in SCHEMA and s and isinstance(t, Mapping) for k in t}
+    _check_consistency(src, out, given)
+    return out
+
+
+def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>", base_dir: Path | str = ".",
+                       text: str | None = None) -> Scenario:
+    """Validate a parsed scenario (nested dict, as tomllib returns it) and build a :class:`Scenario`."""
+    return Scenario(values=validate(data, source, text), source=source, base_dir=Path(base_dir))
+
+
+def _validate_keys(src: _Source, data: Mapping[str, Any]) -> dict:
+    out: dict[str, dict[str, Any]] = {s: {} for s in SCHEMA}
+    sections = [s for s in SCHEMA if s]
+    for name, value in data.items():
+        if name in SCHEMA[""]:
+            out[""][name] = _check_value(src, "", name, SCHEMA[""][name], value)
+            continue
+        if name not in SCHEMA or not name:
+            accepted = ", ".join(list(SCHEMA[""]) + [f"[{s}]" for s in sections])
+            raise src.error(f"unknown key {name!r}; accepted at the top level: {accepted}", "", name)
+        if not isinstance(value, Mapping):
+            raise src.error(f"[{name}] must be a table of keys ({', '.join(SCHEMA[name])})", "", name)
+        for key, v in value.items():
+            if key not in SCHEMA[name]:
+                raise src.error(f"unknown key {name}.{key}; accepted in [{name}]: {', '.join(SCHEMA[name])}",
+                                name, key)
+            out[name][key] = _check_value(src, name, key, SCHEMA[name][key], v)
+    for section, keys in SCHEMA.items():
+        for key, spec in keys.items():
+            out[section].setdefault(key, copy.deepcopy(spec.default))
+    return out
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Load a scenario file, or a shipped scenario by name (``testbed run bump_60loss_cor1``)."""
+    path = Path(path_or_name)
+    if not path.exists() and path.suffix == "" and path.parent == Path("."):
+        from scenarios import shipped_path  # the shipped folder; imported late (package data)
+
+        found = shipped_path(str(path_or_name))
+        if found is None:
+            from scenarios import shipped_names
+
+            raise TestbedError(f"no scenario file {str(path_or_name)!r} and no shipped scenario of that name; "
+                               f"shipped: {', '.join(shipped_names())}", "scenario")
+        path = found
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise TestbedError(f"cannot read scenario file {path}: {exc.strerror}", "scenario") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise TestbedError(f"{path}: not valid TOML: {exc}", "scenario") from exc
+    return scenario_from_dict(data, source=str(path), base_dir=path.parent, text=text)
+
+
+def schema_markdown() -> str:
+    """The reference table of every key (the body of docs/scenarios.md between its markers)."""
+    out = []
+    for section, keys in SCHEMA.items():
+        title = "top level" if not section else f"[{section}]"
+        out += [f"### {title}: {_SECTION_DOCS[section]}", "",
+                "| key | type | default | accepted | meaning |", "| --- | --- | --- | --- | --- |"]
+        for key, spec in keys.items():
+            if spec.default is None:
+                default = f"unset: {spec.none_means}" if spec.none_means else "unset"
+            else:
+                default = f"`{json.dumps(spec.default)}`"
+            accepted = spec.accepted().replace("|", "\\|")
+            out.append(f"| `{_dotted(section, key)}` | {spec.kind} | {default} | {accepted} | {spec.doc} |")
+        out.append("")
+    return "\n".join(out).rstrip() + "\n"
