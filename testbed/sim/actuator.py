@@ -1,0 +1,155 @@
+"""The actuator chain, one implementation for the physics loop and the linear twin.
+
+    command u_cmd(t)  ->  delay d(t)  ->  fault lambda(t)  ->  saturation at umax  ->  u_applied(t)
+
+    u_applied(t) = clip(lambda(t) * u_cmd(t - d(t)), -umax, umax)      (paper eq. 9 with faults)
+
+``u_cmd`` is the sampled controller's output, held between controller samples (zero
+before t = 0). ``u_applied`` is evaluated at the start of every physics step and held
+over it; it is the force between sprung and unsprung mass (N, + pushes the body up).
+
+Delay ``d(t)`` (s): a constant, a ``(times, values)`` table (linear in between, flat
+beyond the ends) or a vectorised callable ``t -> d``. A time-varying delay must state its
+bounds ``delay_bound`` (the paper's d: 0 <= d(t) <= d) and ``delay_rate`` (mu: |d'(t)| <= mu);
+the profile is checked against both on the physics step grid.
+:meth:`ActuatorSpec.varying_delay` gives a sinusoid that uses both bounds fully.
+
+Fault ``lambda(t)`` (-): a constant, a step (``fault_onset``: 1 before, ``fault`` after),
+a ``(times, values)`` table or a callable. "60 % thrust loss" is lambda = 0.4.
+
+Saturation: ``umax`` (N); None takes the vehicle's limit, ``math.inf`` disables it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Union
+
+import numpy as np
+
+from testbed.errors import TestbedError
+
+Profile = Union[float, tuple, Callable[[np.ndarray], np.ndarray]]
+
+
+@dataclasses.dataclass(frozen=True)
+class ActuatorSpec:
+    """Delay, fault and saturation of the actuator (see the module docstring)."""
+
+    delay: Profile = 0.0
+    delay_bound: float | None = None
+    delay_rate: float | None = None
+    fault: Profile = 1.0
+    fault_onset: float | None = None
+    umax: float | None = None
+
+    @staticmethod
+    def varying_delay(bound: float, rate: float, **kwargs) -> "ActuatorSpec":
+        """``d(t) = bound/2 (1 - cos(2 rate t / bound))``: spans [0, bound], |d'| peaks at ``rate``."""
+        _nonneg("actuator.delay_bound", bound, "s")
+        _nonneg("actuator.delay_rate", rate, "-")
+        if bound == 0 or rate == 0:
+            return ActuatorSpec(delay=0.0, **kwargs)
+        omega = 2.0 * rate / bound
+        return ActuatorSpec(delay=lambda t: 0.5 * bound * (1 - np.cos(omega * np.asarray(t))),
+                            delay_bound=bound, delay_rate=rate, **kwargs)
+
+    def describe(self) -> dict:
+        """A JSON-friendly summary (profiles are named, not dumped)."""
+        def name(p):
+            return float(p) if isinstance(p, (int, float)) else "profile"
+        return {"delay": name(self.delay), "delay_bound": self.delay_bound, "delay_rate": self.delay_rate,
+                "fault": name(self.fault), "fault_onset": self.fault_onset, "umax": self.umax}
+
+
+def _nonneg(field: str, value, unit: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 <= value < math.inf):
+        raise TestbedError(f"{field} must be a non-negative finite number in {unit}, got {value!r}", field)
+
+
+def _evaluate(profile: Profile, t: np.ndarray, field: str) -> np.ndarray:
+    """Values of a constant / (times, values) table / callable profile on the grid ``t``."""
+    if isinstance(profile, bool):
+        raise TestbedError(f"{field} must be a number, a (times, values) table or a callable", field)
+    if isinstance(profile, (int, float)):
+        out = np.full(t.shape, float(profile))
+    elif isinstance(profile, tuple) and len(profile) == 2:
+        times, values = (np.asarray(a, dtype=float) for a in profile)
+        if times.ndim != 1 or times.shape != values.shape or times.size < 1 or np.any(np.diff(times) <= 0):
+            raise TestbedError(f"{field}: a (times, values) table needs two equal-length 1-D arrays "
+                               "with strictly increasing times", field)
+        out = np.interp(t, times, values)
+    elif callable(profile):
+        try:
+            out = np.asarray(profile(t), dtype=float) * np.ones(t.shape)
+        except Exception as exc:  # a user callable: report it as bad input
+            raise TestbedError(f"{field}: the profile callable failed on the time grid: {exc}", field) from exc
+    else:
+        raise TestbedError(f"{field} must be a number, a (times, values) table or a callable, got {profile!r}",
+                           field)
+    if not np.all(np.isfinite(out)):
+        raise TestbedError(f"{field}: the profile has non-finite values", field)
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class ActuatorChain:
+    """The chain of one scenario, evaluated on the physics step grid.
+
+    ``source[k]`` is the controller sample whose command reaches the actuator at step k
+    (-1: none yet, command 0); ``gain[k] = lambda(t_k)``; ``delay[k] = d(t_k)``.
+    """
+
+    source: np.ndarray
+    gain: np.ndarray
+    delay: np.ndarray
+    umax: float
+
+    def apply(self, u_cmd_samples: np.ndarray, k: int) -> float:
+        """``u_applied`` at step k from the controller commands issued so far."""
+        j = self.source[k]
+        u = 0.0 if j < 0 else self.gain[k] * u_cmd_samples[j]
+        return min(max(u, -self.umax), self.umax)
+
+
+def build_chain(spec: ActuatorSpec, dt: float, steps: int, sample_every: int, umax_default: float) -> ActuatorChain:
+    """Evaluate ``spec`` on ``t_k = k dt`` (k < steps) for a controller sampled every ``sample_every`` steps.
+
+    Raises:
+        TestbedError: a negative delay, a profile outside ``delay_bound`` / ``delay_rate``,
+            a time-varying delay without both bounds, a negative fault gain, or umax <= 0.
+    """
+    t = np.arange(steps) * dt
+    d = _evaluate(spec.delay, t, "actuator.delay")
+    if np.any(d < 0):
+        raise TestbedError(f"actuator.delay must be >= 0 s; min is {d.min():.3g} s", "actuator.delay")
+    if not isinstance(spec.delay, (int, float)):
+        for field, value in (("actuator.delay_bound", spec.delay_bound), ("actuator.delay_rate", spec.delay_rate)):
+            if value is None:
+                raise TestbedError(f"a time-varying delay needs {field} (the paper's d and mu)", field)
+            _nonneg(field, value, "s" if field.endswith("bound") else "-")
+        if d.max() > spec.delay_bound * (1 + 1e-9) + 1e-15:
+            raise TestbedError(f"actuator.delay reaches {d.max():.6g} s, above delay_bound = "
+                               f"{spec.delay_bound:.6g} s", "actuator.delay")
+        rate = np.max(np.abs(np.diff(d))) / dt if d.size > 1 else 0.0
+        if rate > spec.delay_rate * (1 + 1e-6) + 1e-12:
+            raise TestbedError(f"actuator.delay changes at up to {rate:.4g} s/s, above delay_rate = "
+                               f"{spec.delay_rate:.4g}", "actuator.delay")
+    lam = _evaluate(spec.fault, t, "actuator.fault")
+    if spec.fault_onset is not None:
+        _nonneg("actuator.fault_onset", spec.fault_onset, "s")
+        lam = np.where(t >= spec.fault_onset - 1e-12, lam, 1.0)
+    if np.any(lam < 0):
+        raise TestbedError("actuator.fault (lambda) must be >= 0", "actuator.fault")
+    umax = umax_default if spec.umax is None else spec.umax
+    if isinstance(umax, bool) or not isinstance(umax, (int, float)) or not umax > 0:
+        raise TestbedError(f"actuator.umax must be a positive force in N (inf disables), got {umax!r}",
+                           "actuator.umax")
+    # The command held from controller sample j covers [j Tc, (j+1) Tc); the one in force
+    # at t - d(t) is j = floor((t - d) / Tc). The small slack absorbs rounding when d is a
+    # whole number of physics steps (k - d/dt must land on an integer, not just below it).
+    src = np.floor((np.arange(steps) - d / dt) / sample_every + 1e-9).astype(np.int64)
+    src[src < 0] = -1
+    return ActuatorChain(source=src, gain=lam, delay=d, umax=float(umax))
