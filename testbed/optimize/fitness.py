@@ -1,0 +1,243 @@
+"""The weighted RMS fitness of eq. (22), over the parameters and bounds of eq. (23).
+
+    f(x) = p1 RMS(xs''/a_n) + p2 RMS((xs-xu)/zmax)
+         + p3 RMS(kt(xu-xg)/((ms+mu+md) g)) + p4 RMS(Fd/Fmax)                 eq. (22)
+
+The four terms are the passive DVA-EV's body acceleration, suspension stroke, dynamic
+tyre load and motor-bearing dynamic force (the signals ``body_acc``, ``susp_defl``,
+``dynamic_tyre_load`` and ``bearing_force`` of :func:`testbed.plant.quarter_car`).
+Normalisers: zmax and Fmax from the vehicle's limits, the static tyre load of the
+*candidate* car (its md enters (ms+mu+md) g), and the body-acceleration normaliser a_n
+(m/s^2), which the paper never defines: by default the RMS body acceleration of the
+baseline car (the vehicle file the search starts from) computed by the same RMS
+evaluator, so the baseline's first term is p1 exactly; any positive value as an option.
+
+x is a vector of vehicle parameters named in ``PARAMETERS`` order (md, kd, cd, ks, cs;
+kg, N/m, N s/m, N/m, N s/m); the others keep the baseline's values. Candidates are built
+with :meth:`testbed.vehicle.Vehicle.replace` (re-validated).
+
+RMS evaluators (``vehicle -> {signal: rms}``, SI units):
+
+* :class:`LyapunovRMS`: exact stationary RMS on an ISO 8608 road (Lyapunov equation,
+  :mod:`testbed.random_response`), about 0.3 ms per car;
+* :class:`LinearSimRMS`: RMS of an exact (ZOH) simulation of the linear model over one
+  seeded road profile (:mod:`testbed.linsim`), the first ``settle`` seconds dropped;
+  every candidate sees the same road (common random numbers);
+* :class:`PhysicsRMS`: the same over the MuJoCo model (:mod:`testbed.sim`).
+
+:class:`Fitness` evaluates a whole swarm, shape (swarm, d) -> (swarm,), in this process
+or across a process pool (``executor``); results do not depend on the pool.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from testbed import paper
+from testbed.errors import TestbedError
+from testbed.linsim import simulate
+from testbed.plant import quarter_car
+from testbed.random_response import stationary_rms
+from testbed.road import Bump, ISORoad, Road
+from testbed.vehicle import Vehicle
+
+#: searched parameters, in the order of eq. (23)'s vector X_gbest.
+PARAMETERS = ("md", "kd", "cd", "ks", "cs")
+#: eq. (23): md in [20, 50] kg, kd in [30000, 50000] N/m, cd in [1000, 3000] N s/m,
+#: ks in [30000, 50000] N/m, cs in [1000, 3000] N s/m.
+PAPER_BOUNDS = {"md": (20.0, 50.0), "kd": (30000.0, 50000.0), "cd": (1000.0, 3000.0),
+                "ks": (30000.0, 50000.0), "cs": (1000.0, 3000.0)}
+#: the signals of eq. (22)'s terms, in the order of the weights p1..p4.
+TERMS = ("body_acc", "susp_defl", "dynamic_tyre_load", "bearing_force")
+
+
+def check_weights(weights: Sequence[float]) -> tuple[float, ...]:
+    """Validate p1..p4: four finite numbers >= 0 with a positive sum."""
+    try:
+        w = tuple(float(p) for p in weights)
+    except (TypeError, ValueError):
+        raise TestbedError(f"weights must be four numbers p1..p4, got {weights!r}", "weights") from None
+    if len(w) != len(TERMS):
+        raise TestbedError(f"weights must be four numbers p1..p4 (for {', '.join(TERMS)}), got {len(w)}", "weights")
+    if not all(math.isfinite(p) and p >= 0 for p in w):
+        raise TestbedError(f"each weight must be a finite number >= 0, got {w}", "weights")
+    if not sum(w) > 0:
+        raise TestbedError(f"the weights must sum to a positive value, got {w} (sum {sum(w)})", "weights")
+    return w
+
+
+def check_bounds(bounds: Mapping[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+    """Validate a ``{parameter: (lower, upper)}`` box: known names, 0 < lower < upper < inf."""
+    if not bounds:
+        raise TestbedError(f"no parameter to search; accepted: {', '.join(PARAMETERS)}", "bounds")
+    out = {}
+    for name, pair in bounds.items():
+        if name not in PARAMETERS:
+            raise TestbedError(f"unknown parameter {name!r} in the bounds; accepted: {', '.join(PARAMETERS)}", "bounds")
+        try:
+            lo, hi = (float(b) for b in pair)
+        except (TypeError, ValueError):
+            raise TestbedError(f"bound of {name} must be two numbers (lower, upper), got {pair!r}", f"bounds.{name}") from None
+        if not (0 < lo and hi < math.inf):
+            raise TestbedError(f"bounds of {name} must be positive and finite, got [{lo}, {hi}]", f"bounds.{name}")
+        if not lo < hi:
+            raise TestbedError(
+                f"bounds of {name} are empty or inverted: [{lo}, {hi}] (lower must be < upper)", f"bounds.{name}"
+            )
+        out[name] = (lo, hi)
+    return {name: out[name] for name in PARAMETERS if name in out}
+
+
+def _rms_of(plant, x: np.ndarray) -> dict[str, float]:
+    """RMS of the TERMS signals over the passive trajectory ``x`` (shape (N, n))."""
+    return {k: float(np.sqrt(np.mean((x @ plant.signal(k).C) ** 2))) for k in TERMS}
+
+
+@dataclasses.dataclass(frozen=True)
+class LyapunovRMS:
+    """Exact stationary RMS of the TERMS signals on ``road`` at ``speed`` m/s."""
+
+    road: ISORoad
+    speed: float
+
+    def __post_init__(self):
+        if not isinstance(self.road, ISORoad):
+            raise TestbedError("the lyapunov fitness needs an ISO road (iso-a .. iso-h)", "road")
+
+    def __call__(self, vehicle: Vehicle) -> dict[str, float]:
+        plant = quarter_car(vehicle)
+        return stationary_rms(plant.A, plant.B1, {k: plant.signal(k).C for k in TERMS}, self.road, self.speed)
+
+    def describe(self) -> str:
+        return f"exact stationary RMS (Lyapunov), iso-{self.road.road_class.lower()} at {self.speed * 3.6:g} km/h"
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearSimRMS:
+    """RMS over an exact simulation of the linear model on one road profile.
+
+    ``duration`` s of driving at ``speed`` m/s with step ``dt`` s; the first ``settle`` s
+    (start from rest) are dropped for an ISO road; a bump is kept whole.
+    """
+
+    road: Road
+    speed: float
+    duration: float = 20.0
+    dt: float = 1e-3
+    settle: float = 2.0
+
+    def __post_init__(self):
+        if not (self.duration > 0 and self.dt > 0 and self.settle >= 0):
+            raise TestbedError("duration and dt must be positive, settle >= 0", "duration")
+        if isinstance(self.road, ISORoad) and self.settle >= self.duration:
+            raise TestbedError(f"settle ({self.settle} s) must be shorter than duration ({self.duration} s)", "settle")
+        profile = self.road.profile(length=self.speed * self.duration + 1.0)
+        _, _, xg_dot = profile.at_speed(self.speed, self.dt, self.duration)
+        object.__setattr__(self, "_xg_dot", xg_dot)
+
+    def __call__(self, vehicle: Vehicle) -> dict[str, float]:
+        plant = quarter_car(vehicle)
+        x = simulate(plant.A, plant.B1, self._xg_dot, self.dt)
+        skip = 0 if isinstance(self.road, Bump) else int(round(self.settle / self.dt))
+        return _rms_of(plant, x[skip:])
+
+    def describe(self) -> str:
+        return (f"linear-model simulation, {_road_name(self.road)} at {self.speed * 3.6:g} km/h, "
+                f"{self.duration:g} s at dt = {self.dt:g} s")
+
+
+def _road_name(road: Road) -> str:
+    if isinstance(road, ISORoad):
+        return f"iso-{road.road_class.lower()} (seed {road.seed})"
+    return "bump"
+
+
+#: set in each worker process by :func:`_init_worker`.
+_WORKER_RMS = None
+
+
+def _init_worker(rms) -> None:
+    global _WORKER_RMS
+    _WORKER_RMS = rms
+
+
+def _rms_in_worker(vehicle: Vehicle) -> dict[str, float]:
+    return _WORKER_RMS(vehicle)
+
+
+def process_pool(rms, workers: int):
+    """A process pool whose workers hold ``rms`` (pass it to :class:`Fitness` as ``executor``)."""
+    import concurrent.futures
+    import multiprocessing
+
+    return concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+        initializer=_init_worker, initargs=(rms,),
+    )
+
+
+@dataclasses.dataclass
+class Fitness:
+    """Eq. (22) on the parameters ``names`` of ``base``.
+
+    Args:
+        base: the baseline vehicle (parameters not searched, limits, and the default a_n).
+        rms: an RMS evaluator (``vehicle -> {signal: rms}``).
+        names: searched parameters, a subset of PARAMETERS in that order.
+        weights: p1..p4 (paper: 0.4, 0.2, 0.2, 0.2).
+        acc_norm: body-acceleration normaliser a_n, m/s^2; None: the baseline's RMS.
+        executor: optional ``concurrent.futures`` executor made by :func:`process_pool`.
+    """
+
+    base: Vehicle
+    rms: object
+    names: tuple[str, ...] = PARAMETERS
+    weights: tuple[float, ...] = paper.PSO_WEIGHTS
+    acc_norm: float | None = None
+    executor: object = None
+
+    def __post_init__(self):
+        self.weights = check_weights(self.weights)
+        unknown = [n for n in self.names if n not in PARAMETERS]
+        if unknown or not self.names:
+            raise TestbedError(f"parameters to search must be some of {', '.join(PARAMETERS)}, got {self.names}", "params")
+        if self.acc_norm is None:
+            self.acc_norm = self.rms(self.base)["body_acc"]
+        elif not (0 < self.acc_norm < math.inf):
+            raise TestbedError(f"the body-acceleration normaliser must be positive, got {self.acc_norm!r} m/s^2", "acc_norm")
+        self.nfev = 0
+
+    def vehicle(self, x: Sequence[float], name: str | None = None) -> Vehicle:
+        """The candidate car at parameters ``x`` (shape (d,), ``names`` order)."""
+        v = self.base.replace(**{n: float(val) for n, val in zip(self.names, x)})
+        return dataclasses.replace(v, name=name) if name else v
+
+    def normalisers(self, vehicle: Vehicle) -> dict[str, float]:
+        return {"body_acc": self.acc_norm, "susp_defl": vehicle.limits.zmax,
+                "dynamic_tyre_load": vehicle.static_tyre_load(), "bearing_force": vehicle.limits.Fmax}
+
+    def score(self, vehicle: Vehicle, rms: Mapping[str, float]) -> float:
+        norm = self.normalisers(vehicle)
+        return float(sum(p * rms[k] / norm[k] for p, k in zip(self.weights, TERMS)))
+
+    def breakdown(self, vehicle: Vehicle) -> dict:
+        """RMS, normalised term and weighted contribution of each term, and the fitness."""
+        rms = self.rms(vehicle)
+        norm = self.normalisers(vehicle)
+        terms = {k: {"rms": rms[k], "normaliser": norm[k], "normalised": rms[k] / norm[k],
+                     "weight": p, "weighted": p * rms[k] / norm[k]} for p, k in zip(self.weights, TERMS)}
+        return {"fitness": self.score(vehicle, rms), "terms": terms}
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        """Fitness of each row of ``X`` (shape (swarm, d))."""
+        vehicles = [self.vehicle(x) for x in np.atleast_2d(X)]
+        if self.executor is None:
+            values = [self.rms(v) for v in vehicles]
+        else:
+            values = list(self.executor.map(_rms_in_worker, vehicles))
+        self.nfev += len(vehicles)
+        return np.array([self.score(v, r) for v, r in zip(vehicles, values)])
