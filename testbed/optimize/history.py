@@ -24,6 +24,7 @@ import numpy as np
 
 from testbed.errors import TestbedError
 from testbed.optimize.pso import PSOResult
+from testbed.recording import APP_ID
 
 HISTORY_SUFFIXES = (".csv", ".json", ".png")
 
@@ -117,7 +118,7 @@ def record_history(path: Path, history: list[dict], names: tuple[str, ...]) -> N
         raise TestbedError(f"--record must end in .rrd, got {path}", "record")
     k = np.array([r["iteration"] for r in history])
     with _atomic(path) as tmp:
-        rec = rr.RecordingStream("testbed-optimize", recording_id="testbed-optimize")
+        rec = rr.RecordingStream(APP_ID, recording_id="testbed-optimize")
         rec.save(tmp)
         index = [rr.TimeColumn("iteration", sequence=k)]
         for key in ("best", "mean", *names):
