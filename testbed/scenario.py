@@ -140,9 +140,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "physics": {
         "tyre": Key("str", "force", "tyre model of the physics plant: exact one-sided force from the road "
-                    "surface, or an in-engine contact patch", choices=("force", "contact")),
+                    "surface, or an in-engine contact patch (needs physics.dt <= 2e-4)",
+                    choices=("force", "contact")),
         "dt": Key("float", 1e-3, "physics step", "s", high=0.01, **_POS),
-        "integrator": Key("str", "RK4", "MuJoCo integrator", choices=("RK4", "Euler", "implicitfast")),
+        "integrator": Key("str", "RK4", "MuJoCo integrator of the physics plant",
+                          choices=("RK4", "Euler", "implicit", "implicitfast")),
+        "hfield_spacing": Key("float", 0.01, "heightfield grid spacing along the road (physics)", "m",
+                              high=1.0, **_POS),
+        "tyre_radius": Key("float", None, "rigid-wheel envelope radius of the physics tyre", "m", high=2.0,
+                           none_means="point contact (the paper's model)", **_POS),
         "one_sided_tyre": Key("bool", True, "linear twin: clip the tyre force at zero (lift-off), like the physics"),
         "bump_stops": Key("bool", False, "physics: suspension travel stops at +-zmax"),
         "sensor_noise": Key("float", 0.0, "standard deviation of the noise on each measured deflection", "m",
@@ -455,3 +461,18 @@ def schema_markdown() -> str:
             out.append(f"| `{_dotted(section, key)}` | {spec.kind} | {default} | {accepted} | {spec.doc} |")
         out.append("")
     return "\n".join(out).rstrip() + "\n"
+
+
+def regenerate_docs(path: str | Path) -> None:
+    """Rewrite the reference table of ``path`` (docs/scenarios.md) between its schema markers."""
+    path = Path(path)
+    text = path.read_text()
+    head, rest = text.split("<!-- schema:begin -->\n", 1)
+    tail = rest.split("<!-- schema:end -->", 1)[1]
+    path.write_text(head + "<!-- schema:begin -->\n" + schema_markdown() + "<!-- schema:end -->" + tail)
+
+
+if __name__ == "__main__":  # python -m testbed.scenario docs/scenarios.md
+    import sys
+
+    regenerate_docs(sys.argv[1] if len(sys.argv) > 1 else "docs/scenarios.md")

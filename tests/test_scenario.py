@@ -115,7 +115,7 @@ def test_relative_paths_resolve_against_the_scenario_folder(tmp_path):
 def test_docs_reference_table_matches_the_schema():
     text = DOCS.read_text()
     body = text.split("<!-- schema:begin -->\n", 1)[1].split("<!-- schema:end -->", 1)[0]
-    assert body == schema_markdown(), "regenerate docs/scenarios.md from testbed.scenario.schema_markdown()"
+    assert body == schema_markdown(), "run: python -m testbed.scenario docs/scenarios.md"
 
 
 @pytest.mark.parametrize("name", shipped_names())

@@ -1,0 +1,70 @@
+"""``testbed run SCENARIO... [--out DIR] [--record] [--spawn] [--strict] [--json]``.
+
+Each SCENARIO is a scenario file or a shipped scenario's name (``scenarios/``). Every
+scenario is validated before anything runs (a bad one exits 2 and runs nothing); each
+run writes ``<out>/<name>/`` atomically (:mod:`testbed.runner`). Exit code: 0 when every
+run completed, 1 when one failed (the others still run), 3 with ``--strict`` when all
+completed but a hard limit was violated.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from testbed.commands._common import add_json
+from testbed.report import emit, table
+from testbed.runner import run_many
+from testbed.scenario import load_scenario
+
+EXIT_FAILED, EXIT_LIMITS = 1, 3
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="run scenario files headless: metrics, time series, plots, recordings")
+    p.add_argument("scenario", nargs="+", help="scenario file(s) or shipped scenario name(s)")
+    p.add_argument("--out", default="runs", metavar="DIR", help="folder for the run folders (default: runs)")
+    p.add_argument("--record", action="store_true", help="write recording.rrd (Rerun) in each run folder")
+    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on each recording (implies --record)")
+    p.add_argument("--strict", action="store_true", help="exit 3 if any hard limit is violated")
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def rows_of(results) -> list[dict]:
+    rows = []
+    for r in results:
+        if not r.ok:
+            rows.append({"name": r.name, "plant": "-", "status": "FAILED", "error": r.error, "folder": None})
+            continue
+        for plant, m in r.metrics["plants"].items():
+            rows.append({"name": r.name, "plant": plant, "status": "ok", "body_acc_rms": m["rms"]["body_acc"],
+                         "body_acc_wk_rms": m["body_acc_wk_rms"], **{f"{k}_ratio": v for k, v in m["limits"].items()},
+                         "limits_ok": m["limits_ok"], "folder": str(r.folder)})
+    return rows
+
+
+def render(data: dict) -> str:
+    header = ["run", "plant", "status", "acc rms", "acc Wk rms", "stroke", "tyre load", "bearing", "actuator",
+              "limits ok"]
+    body = [[r["name"], r["plant"], r["status"], r.get("body_acc_rms"), r.get("body_acc_wk_rms"),
+             r.get("stroke_ratio"), r.get("tyre_load_ratio"), r.get("bearing_ratio"), r.get("actuator_ratio"),
+             r.get("limits_ok")] for r in data["runs"]]
+    text = table(body, header, title="runs (limit columns: peak / limit, above 1 violates)")
+    errors = [f"{r['name']}: {r['error']}" for r in data["runs"] if r["status"] != "ok"]
+    folders = sorted({r["folder"] for r in data["runs"] if r["folder"]})
+    return "\n".join([text, *(["failed:"] + errors if errors else []), *(["written: " + ", ".join(folders)]
+                                                                          if folders else [])])
+
+
+def run(args) -> int:
+    scenarios = [load_scenario(s) for s in args.scenario]
+    results = run_many(scenarios, args.out, record=args.record or args.spawn, spawn=args.spawn,
+                       log=lambda msg: print(msg, file=sys.stderr))
+    data = {"runs": rows_of(results), "completed": all(r.ok for r in results),
+            "limits_ok": all(r.limits_ok for r in results)}
+    emit(data, args.json, render)
+    if not data["completed"]:
+        return EXIT_FAILED
+    if args.strict and not data["limits_ok"]:
+        return EXIT_LIMITS
+    return 0

@@ -1,0 +1,48 @@
+"""``testbed sweep SPEC [--out DIR] [--workers N] [--record] [--json]``: a parameter sweep.
+
+SPEC is a sweep file (:mod:`testbed.sweep`; format in docs/scenarios.md). Runs go to
+``<out>/<sweep name>/``; finished runs are reused, so rerunning an interrupted sweep
+resumes it. Prints the summary table (also ``summary.csv``); exit 1 if a run failed.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from testbed.commands._common import add_json
+from testbed.report import emit, table
+from testbed.sweep import LIMITS, load_sweep, run_sweep
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sweep", help="run the cartesian product of scenario keys in parallel (resumable)")
+    p.add_argument("spec", help="sweep file (TOML)")
+    p.add_argument("--out", default="runs", metavar="DIR", help="parent folder of the sweep's folder (default: runs)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: the file's, else 1)")
+    p.add_argument("--record", action="store_true", help="write recording.rrd in every run folder")
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def render(data: dict) -> str:
+    keys = data["keys"]
+    header = ["#", *keys, "plant", "status", "acc rms", "acc Wk", *LIMITS, "limits ok"]
+    body = [[r["index"], *(r.get(k) for k in keys), r["plant"], r["status"], r.get("body_acc_rms"),
+             r.get("body_acc_wk_rms"), *(r.get(f"{k}_ratio") for k in LIMITS), r.get("limits_ok")]
+            for r in data["rows"]]
+    title = (f"sweep {data['name']}: {data['ran']} ran, {data['skipped']} reused, {data['failed']} failed "
+             f"(limit columns: peak / limit)")
+    return table(body, header, title=title) + f"\nsummary: {data['folder']}/summary.csv"
+
+
+def run(args) -> int:
+    from testbed.errors import TestbedError
+
+    if args.workers is not None and args.workers < 1:
+        raise TestbedError(f"--workers must be at least 1, got {args.workers}", "workers")
+    sweep = load_sweep(args.spec)
+    result = run_sweep(sweep, args.out, workers=args.workers, record=args.record,
+                       log=lambda msg: print(msg, file=sys.stderr))
+    data = {"name": sweep.name, "keys": list(sweep.keys), **result}
+    emit(data, args.json, render)
+    return 1 if result["failed"] else 0

@@ -1,0 +1,255 @@
+"""Sweeps: the cartesian product of a few scenario keys, run in parallel processes.
+
+    spec = load_sweep("sweeps/fault_x_delay.toml")
+    summary = run_sweep(spec, out="runs", workers=2)      # list of rows, also summary.csv
+
+A sweep file (format in docs/scenarios.md, "Sweep files")::
+
+    scenario = "bump_60loss_cor1"      # shipped name or path (relative to the sweep file)
+    name = "fault_x_delay"             # optional; default: the file's stem
+    [set]                              # optional: fixed overrides of the base scenario
+    plant = "linear"
+    [vary]                             # dotted scenario keys -> lists of values
+    "actuator.thrust_loss" = [0.3, 0.6]
+    "actuator.delay" = [0.0, 0.005]
+
+Every combination (first key varying slowest) is validated before anything runs, then
+runs through :func:`testbed.runner.run_scenario` in a ``ProcessPoolExecutor`` with
+``workers`` processes; designs the runs need are synthesised (or read from the cache)
+once, in the parent, before the pool starts. Run ``i`` writes
+``<out>/<name>/<i:03d>-<digest>/`` atomically; a folder whose ``metrics.json`` carries
+the same scenario digest is finished and is not redone, so an interrupted sweep resumes
+where it stopped. The summary (one row per run and plant: the varied values, RMS body
+acceleration and its Wk-weighted value, each limit ratio, pass/fail, status) is written
+to ``<out>/<name>/summary.csv`` once every run has been attempted.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import itertools
+import json
+import os
+import sys
+import tomllib
+from collections.abc import Callable, Mapping
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+from testbed.errors import TestbedError
+from testbed.scenario import Scenario, load_scenario
+
+_TOP_KEYS = ("scenario", "name", "set", "vary", "workers")
+LIMITS = ("stroke", "tyre_load", "bearing", "actuator")
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """A validated sweep: its name, the varied keys and every run's scenario."""
+
+    name: str
+    keys: tuple[str, ...]
+    points: tuple[tuple, ...]
+    scenarios: tuple[Scenario, ...]
+    workers: int | None = None
+
+
+def _error(source: str, message: str, field: str) -> TestbedError:
+    return TestbedError(f"{source}: {message}", field)
+
+
+def sweep_from_dict(data: Mapping[str, Any], source: str = "<sweep>", base_dir: Path | str = ".") -> Sweep:
+    """Validate a parsed sweep file and expand it into its scenarios."""
+    unknown = sorted(set(data) - set(_TOP_KEYS))
+    if unknown:
+        raise _error(source, f"unknown key {unknown[0]!r}; accepted: {', '.join(_TOP_KEYS)}", unknown[0])
+    if not isinstance(data.get("scenario"), str):
+        raise _error(source, "needs scenario = \"<shipped name or file>\"", "scenario")
+    ref = data["scenario"]
+    path = Path(base_dir) / ref
+    base = load_scenario(path if path.suffix == ".toml" or path.exists() else ref)
+    fixed = data.get("set", {})
+    vary = data.get("vary")
+    if not isinstance(fixed, Mapping):
+        raise _error(source, "[set] must be a table of scenario keys", "set")
+    if not isinstance(vary, Mapping) or not vary:
+        raise _error(source, "needs a [vary] table of scenario keys -> lists of values", "vary")
+    for key, values in vary.items():
+        if not isinstance(values, list) or not values:
+            raise _error(source, f"vary.{key} must be a non-empty list of values", f"vary.{key}")
+        if key == "name":
+            raise _error(source, "vary.name: the run names are given by the sweep", "vary.name")
+    workers = data.get("workers")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise _error(source, f"workers must be a positive integer, got {workers!r}", "workers")
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name or "/" in name:
+        raise _error(source, f"name must be a non-empty string without '/', got {name!r}", "name")
+    keys = tuple(vary)
+    try:
+        base = base.with_overrides(dict(_flatten(fixed)))
+    except TestbedError as exc:
+        raise _error(source, f"[set]: {exc}", f"set.{exc.field}") from exc
+    points, scenarios = [], []
+    for combo in itertools.product(*(vary[k] for k in keys)):
+        try:
+            sc = base.with_overrides(dict(zip(keys, combo)))
+        except TestbedError as exc:
+            raise _error(source, f"[vary] combination {dict(zip(keys, combo))}: {exc}", f"vary.{exc.field}") from exc
+        points.append(tuple(combo))
+        scenarios.append(sc)
+    return Sweep(name=name, keys=keys, points=tuple(points), scenarios=tuple(scenarios), workers=workers)
+
+
+def _flatten(table: Mapping[str, Any], prefix: str = ""):
+    """``{"actuator": {"delay": 1}}`` or ``{"actuator.delay": 1}`` -> ("actuator.delay", 1)."""
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, Mapping) and key != "options":
+            yield from _flatten(value, dotted + ".")
+        else:
+            yield dotted, value
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise TestbedError(f"cannot read sweep file {path}: {exc.strerror}", "sweep") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise TestbedError(f"{path}: not valid TOML: {exc}", "sweep") from exc
+    return sweep_from_dict(data, source=str(path), base_dir=path.parent)
+
+
+def folder_name(index: int, sc: Scenario) -> str:
+    return f"{index:03d}-{sc.digest()[:10]}"
+
+
+def _finished(folder: Path, sc: Scenario) -> dict | None:
+    """metrics.json of a complete earlier run of exactly ``sc``, else None."""
+    try:
+        metrics = json.loads((folder / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return metrics if metrics.get("scenario_digest") == sc.digest() else None
+
+
+def _run_one(sc: Scenario, out: str, name: str, record: bool) -> dict:
+    """Worker: one run; returns its metrics (or the error) - never the series."""
+    from testbed.runner import run_scenario
+
+    try:
+        return {"ok": True, "metrics": run_scenario(sc, out, record=record, folder_name=name).metrics}
+    except TestbedError as exc:
+        return {"ok": False, "error": str(exc)}
+
+
+def _prepare_designs(scenarios, log) -> None:
+    """Synthesise (or load from the cache) each distinct design once, before the pool starts."""
+    from testbed.runner import controller_of, plant_of, vehicle_of
+
+    seen = set()
+    for sc in scenarios:
+        if sc["controller.type"] != "design":
+            continue
+        key = json.dumps([sc.to_json()["controller"], sc.to_json()["vehicle"]], sort_keys=True)
+        if key not in seen:
+            seen.add(key)
+            vehicle = vehicle_of(sc)
+            controller_of(sc, vehicle, plant_of(sc, vehicle), log)
+
+
+class _Progress:
+    """A one-line progress bar on a terminal, one line per finished run otherwise."""
+
+    def __init__(self, total: int, stream=sys.stderr):
+        self.total, self.done, self.stream = total, 0, stream
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def step(self, label: str) -> None:
+        self.done += 1
+        if self.tty:
+            width = 30
+            fill = int(width * self.done / self.total)
+            self.stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} {label[:40]:40s}")
+            if self.done == self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(f"[{self.done}/{self.total}] {label}\n")
+        self.stream.flush()
+
+
+def summary_rows(sweep: Sweep, outcomes: list[dict]) -> list[dict]:
+    rows = []
+    for i, (point, outcome) in enumerate(zip(sweep.points, outcomes)):
+        base = {"index": i, **dict(zip(sweep.keys, point))}
+        if not outcome["ok"]:
+            rows.append({**base, "plant": "", "status": "failed", "error": outcome["error"]})
+            continue
+        for plant, m in outcome["metrics"]["plants"].items():
+            row = {**base, "plant": plant, "status": outcome.get("status", "ran"),
+                   "body_acc_rms": m["rms"]["body_acc"], "body_acc_wk_rms": m["body_acc_wk_rms"]}
+            row |= {f"{k}_ratio": m["limits"].get(k) for k in LIMITS}
+            row["limits_ok"] = m["limits_ok"]
+            rows.append(row)
+    return rows
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Write rows (union of their keys as columns) atomically."""
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, path)
+
+
+def run_sweep(sweep: Sweep, out: str | Path = "runs", workers: int | None = None, record: bool = False,
+              progress: Callable[[str], None] | None = None, log=None) -> dict:
+    """Run every point not already finished; return ``{"folder", "rows", "ran", "skipped", "failed"}``."""
+    from testbed.runner import check_writable
+
+    folder = check_writable(Path(out) / sweep.name)
+    workers = workers or sweep.workers or 1
+    outcomes: list[dict | None] = [None] * len(sweep.scenarios)
+    todo = []
+    for i, sc in enumerate(sweep.scenarios):
+        done = _finished(folder / folder_name(i, sc), sc)
+        if done is not None:
+            outcomes[i] = {"ok": True, "metrics": done, "status": "reused"}
+        else:
+            todo.append(i)
+    bar = _Progress(len(sweep.scenarios))
+    for i, o in enumerate(outcomes):
+        if o is not None:
+            (progress or bar.step)(f"{folder_name(i, sweep.scenarios[i])} (finished earlier)")
+    if todo:
+        _prepare_designs([sweep.scenarios[i] for i in todo], log)
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(_run_one, sweep.scenarios[i], str(folder), folder_name(i, sweep.scenarios[i]),
+                                   record): i for i in todo}
+            try:
+                pending = set(futures)
+                while pending:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        i = futures[fut]
+                        outcomes[i] = fut.result()
+                        label = folder_name(i, sweep.scenarios[i]) + ("" if outcomes[i]["ok"] else " FAILED")
+                        (progress or bar.step)(label)
+            except BaseException:
+                for fut in futures:
+                    fut.cancel()
+                raise
+    rows = summary_rows(sweep, outcomes)
+    write_csv(folder / "summary.csv", rows)
+    return {"folder": str(folder), "rows": rows, "ran": len(todo),
+            "skipped": len(sweep.scenarios) - len(todo), "failed": sum(not o["ok"] for o in outcomes)}
