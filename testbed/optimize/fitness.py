@@ -16,7 +16,8 @@ x is a vector of vehicle parameters named in ``PARAMETERS`` order (md, kd, cd, k
 kg, N/m, N s/m, N/m, N s/m); the others keep the baseline's values. Candidates are built
 with :meth:`testbed.vehicle.Vehicle.replace` (re-validated).
 
-RMS evaluators (``vehicle -> {signal: rms}``, SI units):
+RMS evaluators (``vehicle -> {signal: rms}``, SI units; each also has
+``many(vehicles) -> [rms, ...]`` and a ``block`` size, the cars per call):
 
 * :class:`LyapunovRMS`: exact stationary RMS on an ISO 8608 road (Lyapunov equation,
   :mod:`testbed.random_response`), about 0.3 ms per car;
@@ -36,6 +37,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+import scipy.linalg
 
 from testbed import paper
 from testbed.errors import TestbedError
@@ -108,9 +110,14 @@ class LyapunovRMS:
         if not isinstance(self.road, ISORoad):
             raise TestbedError("the lyapunov fitness needs an ISO road (iso-a .. iso-h)", "road")
 
+    block = 8  # cars per task when a process pool evaluates the swarm
+
     def __call__(self, vehicle: Vehicle) -> dict[str, float]:
         plant = quarter_car(vehicle)
         return stationary_rms(plant.A, plant.B1, {k: plant.signal(k).C for k in TERMS}, self.road, self.speed)
+
+    def many(self, vehicles: Sequence[Vehicle]) -> list[dict[str, float]]:
+        return [self(v) for v in vehicles]
 
     def describe(self) -> str:
         return f"exact stationary RMS (Lyapunov), iso-{self.road.road_class.lower()} at {self.speed * 3.6:g} km/h"
@@ -122,6 +129,9 @@ class LinearSimRMS:
 
     ``duration`` s of driving at ``speed`` m/s with step ``dt`` s; the first ``settle`` s
     (start from rest) are dropped for an ISO road; a bump is kept whole.
+    :meth:`many` simulates ``block`` cars at once as one block-diagonal system (one call of
+    :func:`testbed.linsim.simulate`; the same road drives every block), about 6 times
+    faster per car than one by one.
     """
 
     road: Road
@@ -129,6 +139,7 @@ class LinearSimRMS:
     duration: float = 20.0
     dt: float = 1e-3
     settle: float = 2.0
+    block: int = 8
 
     def __post_init__(self):
         if not (self.duration > 0 and self.dt > 0 and self.settle >= 0):
@@ -140,10 +151,19 @@ class LinearSimRMS:
         object.__setattr__(self, "_xg_dot", xg_dot)
 
     def __call__(self, vehicle: Vehicle) -> dict[str, float]:
-        plant = quarter_car(vehicle)
-        x = simulate(plant.A, plant.B1, self._xg_dot, self.dt)
+        return self.many([vehicle])[0]
+
+    def many(self, vehicles: Sequence[Vehicle]) -> list[dict[str, float]]:
+        plants = [quarter_car(v) for v in vehicles]
+        A = scipy.linalg.block_diag(*(p.A for p in plants))
+        B = np.vstack([p.B1 for p in plants])
+        x = simulate(A, B, self._xg_dot, self.dt)
         skip = 0 if isinstance(self.road, Bump) else int(round(self.settle / self.dt))
-        return _rms_of(plant, x[skip:])
+        out, i = [], 0
+        for p in plants:
+            out.append(_rms_of(p, x[skip:, i:i + p.n]))
+            i += p.n
+        return out
 
     def describe(self) -> str:
         return (f"linear-model simulation, {_road_name(self.road)} at {self.speed * 3.6:g} km/h, "
@@ -165,8 +185,8 @@ def _init_worker(rms) -> None:
     _WORKER_RMS = rms
 
 
-def _rms_in_worker(vehicle: Vehicle) -> dict[str, float]:
-    return _WORKER_RMS(vehicle)
+def _many_in_worker(vehicles: list[Vehicle]) -> list[dict[str, float]]:
+    return _WORKER_RMS.many(vehicles)
 
 
 def process_pool(rms, workers: int):
@@ -235,9 +255,13 @@ class Fitness:
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Fitness of each row of ``X`` (shape (swarm, d))."""
         vehicles = [self.vehicle(x) for x in np.atleast_2d(X)]
+        # Fixed blocks in swarm order, whatever the pool, so the result never depends on it
+        # (a car simulated in a block may differ from one simulated alone by ~1e-15).
+        size = getattr(self.rms, "block", 1)
+        blocks = [vehicles[i:i + size] for i in range(0, len(vehicles), size)]
         if self.executor is None:
-            values = [self.rms(v) for v in vehicles]
+            values = [r for b in blocks for r in self.rms.many(b)]
         else:
-            values = list(self.executor.map(_rms_in_worker, vehicles))
+            values = [r for rs in self.executor.map(_many_in_worker, blocks) for r in rs]
         self.nfev += len(vehicles)
         return np.array([self.score(v, r) for v, r in zip(vehicles, values)])
