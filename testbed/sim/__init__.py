@@ -40,14 +40,20 @@ run (NaN, MuJoCo warning, or a deflection beyond 1 km) stops with the time and q
 
 from __future__ import annotations
 
+import math
 from typing import Mapping
 
 import numpy as np
 
-from controllers.law import Controller
+from controllers.law import Controller, passive
+from mjcf.builder import HField, compile_model
+from testbed.errors import TestbedError
 from testbed.road import RoadProfile
-from testbed.sim.actuator import ActuatorSpec
-from testbed.sim.physics import PhysicsOptions
+from testbed.sim.actuator import ActuatorSpec, build_chain
+from testbed.sim.linear_twin import LinearTwin
+from testbed.sim.loop import run
+from testbed.sim.physics import PhysicsOptions, PhysicsPlant, wheel_envelope
+from testbed.sim.sampled_controller import SampledController
 from testbed.vehicle import Vehicle
 
 __all__ = ["simulate", "ActuatorSpec", "PhysicsOptions", "PLANTS"]
@@ -97,4 +103,73 @@ def simulate(
     Returns:
         the time-series columns (see the module docstring).
     """
-    raise NotImplementedError("testbed.sim.simulate: being filled in (issue 4)")
+    from testbed.plant import quarter_car
+
+    if plant not in PLANTS:
+        raise TestbedError(f"unknown plant {plant!r}; accepted: {', '.join(PLANTS)}", "plant")
+    opts = physics or PhysicsOptions()
+    opts.validate()
+    dt = float(opts.dt)
+    for field, value, unit in (("speed", speed, "m/s"), ("duration", duration, "s"),
+                               ("controller_rate_hz", controller_rate_hz, "Hz")):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+            raise TestbedError(f"{field} must be a positive number in {unit}, got {value!r}", field)
+    steps = int(round(duration / dt))
+    if steps < 1:
+        raise TestbedError(f"duration {duration} s is shorter than one physics step ({dt} s)", "duration")
+    ratio = 1.0 / (controller_rate_hz * dt)
+    sample_every = int(round(ratio))
+    if sample_every < 1 or abs(ratio - sample_every) > 1e-6 * ratio:
+        raise TestbedError(f"the controller period 1/{controller_rate_hz:g} Hz must be a whole number of "
+                           f"physics steps of {dt:g} s", "controller_rate_hz")
+    lin = quarter_car(vehicle, dva=dva, measured=measured)
+    ctrl = controller if controller is not None else passive(lin.states)
+    ctrl.check_plant(lin.states)
+    if ctrl.kind == "output_feedback":
+        if ctrl.Cy.shape != lin.Cy.shape or not np.array_equal(ctrl.Cy, lin.Cy):
+            raise TestbedError(f"controller {ctrl.name!r} measures Cy = {ctrl.Cy.tolist()}, but the sensors "
+                               f"give {list(lin.y_names)} (measured={measured!r})", "controller.Cy")
+        sensor, meas_names = lin.Cy, lin.y_names
+    else:
+        sensor, meas_names = np.eye(lin.n), lin.states
+    chain = build_chain(actuator or ActuatorSpec(), dt, steps, sample_every, vehicle.limits.umax)
+    samples = (steps + sample_every - 1) // sample_every
+    sampled = SampledController(ctrl, sample_every * dt, samples, chain.delay[::sample_every])
+    noise = _noise(sensor_noise, meas_names, samples, seed)
+
+    t, xg, _ = road.at_speed(speed, dt, steps * dt, start)  # refuses a road too short
+    distance = start + speed * t
+    if plant == "linear":
+        if opts.tyre_radius:
+            xg = wheel_envelope(road.s, road.h, distance, opts.tyre_radius)
+        model = LinearTwin(vehicle, lin, dt, xg, distance, speed, one_sided=one_sided_tyre)
+    else:
+        model = _physics_plant(vehicle, road, opts, dva, lin.states, distance, speed, start)
+    u_cmd, u_applied = run(model, sampled, chain, sample_every, sensor, noise)
+    out = {"t": t[:-1].copy(), **model.series(), "u_cmd": u_cmd, "u_applied": u_applied}
+    return out
+
+
+def _physics_plant(vehicle, road, opts, dva, states, distance, speed, start):
+    margin = 1.0 + (opts.tyre_radius or 0.0)
+    hf = HField.from_profile(road, distance[0] - margin, distance[-1] + margin, opts.hfield_spacing)
+    model = compile_model(vehicle, hf, dva, opts, start)
+    surf = hf.surface()
+    if opts.tyre_radius and opts.tyre == "force":
+        h = wheel_envelope(surf.s, surf.h, distance, opts.tyre_radius)
+    else:
+        h = surf.height(distance)
+    return PhysicsPlant(vehicle, model, opts, dva, states, h, distance, speed)
+
+
+def _noise(spec, names, samples, seed):
+    if not spec:
+        return None
+    unknown = sorted(set(spec) - set(names))
+    if unknown:
+        raise TestbedError(f"sensor_noise for {unknown[0]!r}, which the controller does not measure; "
+                           f"accepted: {', '.join(names)}", "sensor_noise")
+    std = np.array([float(spec.get(n, 0.0)) for n in names])
+    if np.any(~np.isfinite(std)) or np.any(std < 0):
+        raise TestbedError("sensor_noise standard deviations must be >= 0 and finite", "sensor_noise")
+    return np.random.default_rng(seed).standard_normal((samples, len(names))) * std

@@ -1,27 +1,70 @@
-"""The MuJoCo plant: the MJCF quarter car on a heightfield road, stepped by the loop.
+"""The MuJoCo plant: the MJCF quarter car (mjcf/) on a heightfield road, one step at a time.
 
-(being filled in: PhysicsOptions is the public option record)
+Implements :class:`testbed.sim.loop.SteppedPlant`. Model (DESIGN.md section 4): nested bodies
+with relative slide joints (``wheel_z``, ``susp`` = ks, cs, ``motor_mount`` = kd, cd), a
+carriage x-joint at constant forward speed, RK4 at ``dt`` (1 ms default), the actuator force
+on ``susp`` (+ pushes the body up, the wheel down).
+
+Tyre models (``PhysicsOptions.tyre``):
+
+* ``"force"`` (default): the tyre force ``kt * max(0, h(x) - z_tyre)`` with ``h`` the hfield's
+  own surface under the wheel. It is an in-engine actuator (``gain kt * act``, bias
+  ``-kt * wheel_z``, force range [0, inf): one-sided, never pulls) whose activation ``act`` is
+  the road height: each step it is set to ``h(x_k)`` and its rate to ``(h(x_k+1) - h(x_k))/dt``,
+  so every RK4 stage sees the road linear within the step, the same first-order hold the
+  linear twin's road velocity input gives. No Python callback runs inside the step.
+* ``"contact"``: a light contact-patch body (``contact_patch_mass``, 1 kg, taken from mu) on a
+  slide joint of stiffness kt with a lower limit, in stiff frictionless engine contact with
+  the hfield (sphere, ``priority``, solref at the 2*dt clamp). A real engine contact; it needs
+  ``dt <= 2e-4`` s (it chatters at 1e-3). The carriage is then held kinematically on its path.
+
+Refused (TestbedError, limits stated): ``dt`` above :data:`MAX_DT` or hfield spacing above
+:data:`MAX_SPACING` for the tyre model. Divergence (a MuJoCo warning, a non-finite state or a
+deflection beyond :data:`DIVERGED_M`) stops the run with the time and the quantity.
+
+Outputs per step ``k`` come from the sensors, which after ``mj_step`` still describe ``t_k``
+(``qpos``/``qvel`` are already at ``t_k+1``): ``body_acc`` from the body accelerometer minus g,
+``bearing_force = m_wheel * wheel_acc - dynamic_tyre_load + 2 u`` (force balance on the wheel, with
+the motor in m_wheel for the IWM-EV; the 2u because z2 row 3 adds +u while the actuator pushes the
+wheel with -u), deflections from joint positions minus the static equilibrium.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from testbed.errors import TestbedError
+from testbed.vehicle import Vehicle
 
 TYRE_MODELS = ("force", "contact")
+#: largest physics step per tyre model, s (force tyre: RK4 accuracy on the 12 Hz wheel hop and
+#: the road's first-order hold; contact tyre: the engine contact chatters above it, DESIGN.md 4b).
+MAX_DT = {"force": 2e-3, "contact": 2e-4}
+#: largest hfield spacing per tyre model, m (the surface is linear between samples; at 2 cm the
+#: bump's height error is 2.5e-5 m, 0.025 % of its height; 10 cm costs ~1 %).
+MAX_SPACING = {"force": 0.02, "contact": 0.02}
+DIVERGED_M = 1e3  # m; a deflection this large is a diverged run, not a car
 
 
 @dataclasses.dataclass(frozen=True)
 class PhysicsOptions:
     """Options of the physics model (SI).
 
-    tyre: ``"force"`` (default): ``kt * max(0, h_road(x) - z_tyre)`` from the hfield's own
-        surface, computed in-engine at every RK4 stage; ``"contact"``: a light contact-patch
-        body on a kt spring in stiff engine contact with the hfield (DESIGN.md 4b).
-    dt: physics step, s (1e-3 default; the contact tyre needs <= 2e-4).
+    tyre: ``"force"`` (default) or ``"contact"`` (see the module docstring).
+    dt: physics step, s (1e-3 default; at most :data:`MAX_DT` for the tyre model). The linear
+        twin uses the same step.
     integrator: MuJoCo integrator name (``"RK4"`` default).
-    hfield_spacing: heightfield grid spacing along the road, m (0.01 default).
-    bump_stops: hard suspension travel stops at +-zmax from equilibrium (off by default).
-    tyre_radius: rigid-wheel envelope radius, m (None: point contact, the paper's model).
+    hfield_spacing: heightfield grid spacing along the road, m (0.01 default, at most
+        :data:`MAX_SPACING`).
+    bump_stops: hard suspension travel stops at +-zmax from equilibrium (off by default; the
+        linear twin has none).
+    tyre_radius: rigid-wheel envelope radius, m (None: point contact, the paper's model). The
+        force tyre then follows the envelope of a wheel of that radius rolling on the hfield;
+        the contact tyre's patch is a sphere of that radius.
     contact_patch_mass: mass of the contact-patch body (contact tyre only), kg, taken from mu.
     """
 
@@ -32,3 +75,190 @@ class PhysicsOptions:
     bump_stops: bool = False
     tyre_radius: float | None = None
     contact_patch_mass: float = 1.0
+
+    def validate(self) -> None:
+        if self.tyre not in TYRE_MODELS:
+            raise TestbedError(f"unknown tyre model {self.tyre!r}; accepted: {', '.join(TYRE_MODELS)}",
+                               "physics.tyre")
+        for field, value in (("dt", self.dt), ("hfield_spacing", self.hfield_spacing)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise TestbedError(f"physics.{field} must be a positive number, got {value!r}", f"physics.{field}")
+        if self.dt > MAX_DT[self.tyre] * (1 + 1e-9):
+            raise TestbedError(f"physics.dt = {self.dt:g} s is too coarse for the {self.tyre} tyre: "
+                               f"at most {MAX_DT[self.tyre]:g} s", "physics.dt")
+        if self.hfield_spacing > MAX_SPACING[self.tyre] * (1 + 1e-9):
+            raise TestbedError(f"physics.hfield_spacing = {self.hfield_spacing:g} m is too coarse for the "
+                               f"{self.tyre} tyre: at most {MAX_SPACING[self.tyre]:g} m", "physics.hfield_spacing")
+        if self.tyre_radius is not None and not (0 < self.tyre_radius < 2):
+            raise TestbedError(f"physics.tyre_radius must be in (0, 2) m, got {self.tyre_radius!r}",
+                               "physics.tyre_radius")
+        if not isinstance(self.bump_stops, bool):
+            raise TestbedError("physics.bump_stops must be true or false", "physics.bump_stops")
+
+
+def wheel_envelope(surface_x: np.ndarray, surface_h: np.ndarray, x: np.ndarray, radius: float) -> np.ndarray:
+    """Height of the lowest point of a rigid wheel of ``radius`` resting on the surface at ``x``.
+
+    ``max over |xi| <= R of h(x + xi) + sqrt(R^2 - xi^2) - R``, on the surface's own grid.
+    """
+    spacing = float(surface_x[1] - surface_x[0])
+    n = int(radius / spacing)
+    xi = np.arange(-n, n + 1) * spacing
+    lift = np.sqrt(radius**2 - xi**2) - radius
+    out = np.full(x.shape, -np.inf)
+    for a, b in zip(xi, lift):
+        out = np.maximum(out, np.interp(x + a, surface_x, surface_h) + b)
+    return out
+
+
+class PhysicsPlant:
+    """The MuJoCo quarter car of one run (see the module docstring).
+
+    Args:
+        road_h: road height under the wheel at ``t_k``, k = 0..steps (steps + 1 values), m,
+            taken from the hfield's own surface (:meth:`mjcf.builder.HField.surface`).
+        distance: carriage position at ``t_k`` (steps + 1), m.
+    """
+
+    def __init__(self, vehicle: Vehicle, model: mujoco.MjModel, options: PhysicsOptions, dva: bool,
+                 states: tuple[str, ...], road_h: np.ndarray, distance: np.ndarray, speed: float):
+        from mjcf.builder import equilibrium
+
+        self.vehicle, self.model, self.options, self.dva = vehicle, model, options, dva
+        self.states = states
+        self.dt = options.dt
+        self.steps = road_h.size - 1
+        self.contact = options.tyre == "contact"
+        self.data = mujoco.MjData(model)
+        m, d = model, self.data
+        self._h = np.ascontiguousarray(road_h, dtype=float)
+        self._rate = np.diff(self._h) / self.dt
+        self._x = distance
+        self._speed = speed
+        patch = options.contact_patch_mass if self.contact else None
+        self.eq = equilibrium(vehicle, dva, 0.0, patch)
+        jq = {name: int(m.joint(name).qposadr[0]) for name in self.eq}
+        jv = {name: int(m.joint(name).dofadr[0]) for name in self.eq}
+        self._jq, self._jv = jq, jv
+        # Deviation state x = Sq qpos + Sv qvel - offset_k, in the linear plant's state order.
+        n = len(states)
+        Sq, Sv = np.zeros((n, m.nq)), np.zeros((n, m.nv))
+        base = np.zeros(n)
+        i = {s: k for k, s in enumerate(states)}
+        Sq[i["susp_defl"], jq["susp"]] = 1.0
+        base[i["susp_defl"]] = self.eq["susp"]
+        Sv[i["body_vel"], jv["wheel_z"]] = Sv[i["body_vel"], jv["susp"]] = 1.0
+        Sq[i["tyre_defl"], jq["wheel_z"]] = 1.0
+        base[i["tyre_defl"]] = self.eq["wheel_z"]
+        Sv[i["wheel_vel"], jv["wheel_z"]] = 1.0
+        if dva:
+            Sq[i["motor_defl"], jq["motor_mount"]] = 1.0
+            base[i["motor_defl"]] = self.eq["motor_mount"]
+            Sv[i["motor_vel"], jv["wheel_z"]] = Sv[i["motor_vel"], jv["motor_mount"]] = 1.0
+        self._Sq, self._Sv = Sq, Sv
+        self._it = i["tyre_defl"]
+        self._base = base
+        self._sens = {s: int(m.sensor(s).adr[0]) for s in
+                      ("carriage_x", "carriage_vx", "wheel_z", "susp", "suspension")}
+        self._sens["body_az"] = int(m.sensor("body_imu").adr[0]) + 2
+        self._sens["wheel_az"] = int(m.sensor("wheel_imu").adr[0]) + 2
+        if dva:
+            self._sens["motor_mount"] = int(m.sensor("motor_mount").adr[0])
+        self._sens["tyre"] = int(m.sensor("tyre_spring" if self.contact else "tyre").adr[0])
+        self.log = np.zeros((self.steps, m.nsensordata))
+        self.u_log = np.zeros(self.steps)
+        self._warn = mujoco.mjtWarning
+        self.reset()
+
+    def reset(self) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        h0 = self._h[0]
+        d.qpos[int(m.joint("carriage_x").qposadr[0])] = self._x[0]
+        d.qvel[int(m.joint("carriage_x").dofadr[0])] = self._speed
+        for name, q in self.eq.items():
+            d.qpos[self._jq[name]] = q + (h0 if name == "wheel_z" else 0.0)
+        if not self.contact:
+            d.act[0] = h0
+        self._qx = int(m.joint("carriage_x").qposadr[0])
+        self._vx = int(m.joint("carriage_x").dofadr[0])
+        self._tyre_ctrl = int(m.actuator("tyre").id) if not self.contact else -1
+        mujoco.mj_forward(m, d)
+
+    def state(self, k: int) -> np.ndarray:
+        """Deviation state at t_k from qpos/qvel (the state before step k)."""
+        d = self.data
+        x = self._Sq @ d.qpos + self._Sv @ d.qvel - self._base
+        x[self._it] -= self._h[k]
+        return x
+
+    def step(self, k: int, u: float) -> None:
+        """Advance [t_k, t_k+1) with the actuator force ``u`` held; log the sensors at t_k."""
+        m, d = self.model, self.data
+        d.ctrl[0] = u
+        if self.contact:
+            d.qpos[self._qx] = self._x[k]
+            d.qvel[self._vx] = self._speed
+        else:
+            d.ctrl[self._tyre_ctrl] = self._rate[k]
+            d.act[0] = self._h[k]
+        mujoco.mj_step(m, d)
+        self.log[k] = d.sensordata
+        self.u_log[k] = u
+        if k & 255 == 255 or k == self.steps - 1:
+            self._check(k)
+
+    def _check(self, k: int) -> None:
+        d = self.data
+        bad = d.warning[self._warn.mjWARN_BADQACC].number + d.warning[self._warn.mjWARN_BADQPOS].number \
+            + d.warning[self._warn.mjWARN_BADQVEL].number
+        lo = max(0, (k // 256) * 256)
+        chunk = self.log[lo:k + 1]
+        if bad or not np.all(np.isfinite(chunk)) or np.any(np.abs(chunk[:, self._sens["susp"]]) > DIVERGED_M) \
+                or np.any(np.abs(chunk[:, self._sens["wheel_z"]]) > DIVERGED_M):
+            self._diverged(lo, k, bool(bad))
+
+    def _diverged(self, lo: int, k: int, warned: bool) -> None:
+        names = {"susp": "susp_defl", "wheel_z": "wheel_z (tyre_defl)", "body_az": "body_acc",
+                 "tyre": "dynamic_tyre_load"}
+        for row in range(lo, k + 1):
+            for key, label in names.items():
+                value = self.log[row, self._sens[key]]
+                if not np.isfinite(value) or (key in ("susp", "wheel_z") and abs(value) > DIVERGED_M):
+                    raise TestbedError(f"the physics simulation diverged at t = {row * self.dt:.6g} s: "
+                                       f"{label} = {value!r}", "simulation")
+        what = "MuJoCo warned of a bad acceleration/position/velocity (it resets the state)" if warned \
+            else "non-finite sensor values"
+        raise TestbedError(f"the physics simulation diverged between t = {lo * self.dt:.6g} s and "
+                           f"{(k + 1) * self.dt:.6g} s: {what}", "simulation")
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Output columns at t_0..t_{N-1} (no ``t``, ``u_cmd``, ``u_applied``: the loop adds them)."""
+        v, L, s = self.vehicle, self.log, self._sens
+        static = v.static_tyre_load()
+        h = self._h[:-1]
+        if self.contact:
+            mp = self.options.contact_patch_mass
+            dyn = v.kt * L[:, s["tyre"]] - (static - mp * v.g)
+            m_wheel = v.mu - mp
+        else:
+            dyn = L[:, s["tyre"]] - static
+            m_wheel = v.mu
+        if not self.dva:
+            m_wheel += v.md
+        out = {
+            "road_height": h.copy(),
+            "body_acc": L[:, s["body_az"]] - v.g,
+            "susp_defl": L[:, s["susp"]] - self.eq["susp"],
+            "tyre_defl": L[:, s["wheel_z"]] - self.eq["wheel_z"] - h,
+            "dynamic_tyre_load": dyn,
+            # z2 row 3 is ks(xs-xu)+cs(xs'-xu')+kd(xd-xu)+cd(xd'-xu') + u, while the actuator
+            # pushes the wheel with -u; the wheel's force balance m xu'' = dyn + (row 3 - u) - u
+            # gives row 3 from measured quantities.
+            "bearing_force": m_wheel * (L[:, s["wheel_az"]] - v.g) - dyn + 2.0 * self.u_log,
+            "distance": L[:, s["carriage_x"]].copy(),
+            "speed": L[:, s["carriage_vx"]].copy(),
+        }
+        if self.dva:
+            out["motor_defl"] = L[:, s["motor_mount"]] - self.eq["motor_mount"]
+        return out

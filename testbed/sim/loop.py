@@ -1,0 +1,71 @@
+"""The closed loop and the one contract for stepping a plant.
+
+A plant (MuJoCo: :class:`testbed.sim.physics.PhysicsPlant`; linear twin:
+:class:`testbed.sim.linear_twin.LinearTwin`) implements :class:`SteppedPlant`; :func:`run`
+drives either the same way, so consistency is a comparison of two runs of one scenario:
+
+    for k in range(steps):
+        if k % sample_every == 0:                        # controller sample
+            x = plant.state(k)                           # deviation state at t_k
+            u_cmd = sampled.update(sensors(x) + noise_j)
+        u = chain.apply(sampled.u_cmd, k)                # delay, fault, saturation
+        plant.step(k, u)                                 # [t_k, t_k+1) with u held
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from testbed.sim.actuator import ActuatorChain
+from testbed.sim.sampled_controller import SampledController
+
+
+class SteppedPlant(Protocol):
+    """What the loop needs from a plant.
+
+    ``states``: state names in :func:`testbed.plant.quarter_car` order. ``dt``: step, s.
+    ``steps``: number of steps of the run.
+    """
+
+    states: tuple[str, ...]
+    dt: float
+    steps: int
+
+    def state(self, k: int) -> np.ndarray:
+        """Deviation state at t_k (before step k), shape (n,), quarter_car order."""
+
+    def step(self, k: int, u: float) -> None:
+        """Advance [t_k, t_k+1) with actuator force ``u`` (N) held; record the outputs at t_k."""
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Recorded output columns at t_0..t_{steps-1} (the testbed.metrics format without
+        ``t``, ``u_cmd``, ``u_applied``)."""
+
+
+def run(plant: SteppedPlant, sampled: SampledController, chain: ActuatorChain, sample_every: int,
+        sensor: np.ndarray, noise: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Run the loop; return ``(u_cmd, u_applied)`` per physics step.
+
+    ``sensor`` (m, n) maps the deviation state to what the controller measures (Cy, or the
+    identity for state feedback); ``noise`` (samples, m) is added to it (None: none).
+    """
+    steps = plant.steps
+    u_applied = np.empty(steps)
+    passive = sampled.kind == "passive"
+    u_hist = sampled.u_cmd
+    state, step, update, apply = plant.state, plant.step, sampled.update, chain.apply
+    j = 0
+    for k in range(steps):
+        if not passive and k % sample_every == 0:
+            meas = sensor @ state(k)
+            if noise is not None:
+                meas = meas + noise[j]
+            update(meas)
+            j += 1
+        u = apply(u_hist, k)
+        u_applied[k] = u
+        step(k, u)
+    u_cmd = u_hist[np.arange(steps) // sample_every]
+    return u_cmd, u_applied

@@ -1,0 +1,109 @@
+"""Sampled-data implementation of a continuous controller (controllers.law contract).
+
+At the sample instants ``t_j = j Tc`` the controller reads its measurement and updates:
+
+* output feedback (eqs. 9-10, Theorem 1)::
+
+      xk[j+1] = Phi xk[j] + G_y y[j] + G_d xk(t_j - d(t_j)),    u_cmd[j] = Ck xk[j]
+
+  ``[Phi, G_y, G_d]`` is the exact zero-order-hold discretisation (one matrix exponential)
+  of ``xk' = Ak xk + Bk y + Akd xk(t - d)`` with ``y`` and the delayed state held over the
+  sample. The delayed state is linear interpolation of the stored samples at
+  ``t_j - d(t_j)`` (zero before t = 0). With ``Akd = 0`` (Corollary 1) it is the plain ZOH
+  discretisation, exact for a measurement held over each sample.
+* state feedback: ``u_cmd[j] = K x[j]``;  passive: ``u_cmd[j] = 0``.
+
+``u_cmd[j]`` is held until the next sample. Fast controller poles are handled exactly
+(``Phi = expm(Ak Tc)``); :attr:`SampledController.fastest_pole` reports the fastest
+|eigenvalue| of Ak against the sample rate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from controllers.law import Controller
+from testbed.errors import TestbedError
+from testbed.linsim import zoh
+
+
+class SampledController:
+    """The controller of one run, sampled every ``period`` s for ``samples`` samples.
+
+    ``delays[j]`` is d(t_j) in s (the actuator's delay profile at the sample times), used by
+    the delayed controller state.
+    """
+
+    def __init__(self, controller: Controller, period: float, samples: int, delays: np.ndarray | None = None):
+        if not period > 0:
+            raise TestbedError(f"controller period must be positive, got {period!r} s", "controller_rate_hz")
+        self.controller = controller
+        self.kind = controller.kind
+        self.period = float(period)
+        self.u_cmd = np.zeros(samples)
+        self.j = 0
+        self.fastest_pole = 0.0
+        if self.kind == "output_feedback":
+            c = controller
+            nk = c.order
+            self.fastest_pole = float(np.max(np.abs(np.linalg.eigvals(c.Ak)))) if nk else 0.0
+            Phi, G = zoh(c.Ak, np.hstack([c.Bk, c.Akd]), self.period)
+            m = c.Bk.shape[1]
+            self._Phi, self._Gy, self._Gd = Phi, G[:, :m], G[:, m:]
+            self._Ck = c.Ck[0].copy()
+            self._uses_delay = bool(np.any(c.Akd != 0))
+            self.xk_hist = np.zeros((samples + 1, nk))
+            d = np.zeros(samples) if delays is None else np.asarray(delays, dtype=float)
+            lag = d / self.period  # delay in samples, possibly fractional
+            base = np.floor(lag + 1e-9)
+            self._lag_i = base.astype(np.int64)
+            self._lag_f = np.clip(lag - base, 0.0, 1.0)  # weight of the older sample
+        elif self.kind == "state_feedback":
+            self._K = controller.K[0].copy()
+
+    @property
+    def Cy(self) -> np.ndarray | None:
+        return self.controller.Cy
+
+    def update(self, meas: np.ndarray) -> float:
+        """One sample: ``meas`` is y (output feedback) or the full state x (state feedback).
+
+        Returns u_cmd[j] (N), computed from the state before this sample's update.
+        """
+        j = self.j
+        self.j = j + 1
+        if self.kind == "output_feedback":
+            xk = self.xk_hist[j]
+            u = float(self._Ck @ xk)
+            nxt = self._Phi @ xk + self._Gy @ meas
+            if self._uses_delay:
+                nxt += self._Gd @ self._delayed(j)
+            self.xk_hist[j + 1] = nxt
+        elif self.kind == "state_feedback":
+            u = float(self._K @ meas)
+        else:
+            u = 0.0
+        self.u_cmd[j] = u
+        return u
+
+    def _delayed(self, j: int) -> np.ndarray:
+        """xk(t_j - d(t_j)) by linear interpolation of the stored samples (0 before t = 0)."""
+        i = j - self._lag_i[j]
+        f = self._lag_f[j]
+        newer = self.xk_hist[i] if i >= 0 else 0.0 * self.xk_hist[0]
+        if f == 0.0:
+            return newer
+        older = self.xk_hist[i - 1] if i - 1 >= 0 else 0.0 * self.xk_hist[0]
+        return (1 - f) * newer + f * older
+
+
+def closed_loop_poles(plant_A: np.ndarray, plant_B2: np.ndarray, controller: Controller) -> np.ndarray:
+    """Eigenvalues of the continuous delay-free closed loop (Akd folded into Ak), rad/s."""
+    c = controller
+    if c.kind == "passive":
+        return np.linalg.eigvals(plant_A)
+    if c.kind == "state_feedback":
+        return np.linalg.eigvals(plant_A + plant_B2 @ c.K)
+    A = np.block([[plant_A, plant_B2 @ c.Ck], [c.Bk @ c.Cy, c.Ak + c.Akd]])
+    return scipy.linalg.eigvals(A)
