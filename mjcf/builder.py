@@ -35,7 +35,9 @@ from testbed.road import RoadProfile
 from testbed.vehicle import Vehicle
 
 WHEEL_RADIUS_VISUAL = 0.3  # m; drawing only, unless PhysicsOptions.tyre_radius is set
-CONTACT_GEOM_RADIUS = 0.01  # m; contact tyre's patch sphere when no tyre radius is given
+CONTACT_GEOM_RADIUS = 0.005  # m; contact tyre's patch sphere when no tyre radius is given
+CONTACT_SOLREF = None  # None: timeconst at the 2*dt clamp, critically damped
+CONTACT_SOLIMP = "0.9999 0.9999 0.001 0.5 2"  # dmin = dmax near 1: half the error of 0.99, 0.999
 _HF_RY = 0.5  # m; half-width of the road strip
 _CARRIAGE_ARMATURE = 1e9  # kg; holds the forward speed against contact pushes (DESIGN.md 4)
 
@@ -123,13 +125,13 @@ def build_xml(vehicle: Vehicle, hfield: HField, dva: bool = True, options=None, 
         # Light patch on a kt spring (DESIGN.md 4b). Lower limit 0: the spring never pulls the
         # patch below its unloaded position, so the tyre only pushes. solref at the 2*dt clamp.
         r_c = o.tyre_radius if o.tyre_radius else CONTACT_GEOM_RADIUS
-        tc = 2.0 * o.dt
+        solref = CONTACT_SOLREF or f"{2.0 * o.dt!r} 1"
         patch = (f'<body name="patch" pos="0 0 {-radius + r_c!r}">\n'
                  f'          <joint name="tyre_spring" type="slide" axis="0 0 1" stiffness="{v.kt!r}" '
                  f'springref="0" range="0 1"/>\n'
                  f'          <inertial pos="0 0 0" mass="{patch_mass!r}" diaginertia="0.01 0.01 0.01"/>\n'
                  f'          <geom name="tyre_contact" type="sphere" size="{r_c!r}" condim="1" priority="1" '
-                 f'solref="{tc!r} 1" solimp="0.99 0.999 0.001 0.5 2" margin="0" rgba="0.9 0.9 0.1 1"/>\n'
+                 f'solref="{solref}" solimp="{CONTACT_SOLIMP}" margin="0" rgba="0.9 0.9 0.1 1"/>\n'
                  f'        </body>')
         tyre_actuator = "<!-- contact tyre: the patch spring and the engine contact carry the load -->"
         extra.append('<jointpos name="tyre_spring" joint="tyre_spring"/>')
