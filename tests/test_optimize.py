@@ -10,7 +10,7 @@ import pytest
 from testbed import paper
 from testbed.cli import main
 from testbed.errors import TestbedError
-from testbed.optimize.fitness import PARAMETERS, TERMS, Fitness, LinearSimRMS, LyapunovRMS, check_bounds
+from testbed.optimize.fitness import PARAMETERS, TERMS, Fitness, LinearSimRMS, LyapunovRMS, PhysicsRMS, check_bounds
 from testbed.optimize.search import optimize_suspension
 from testbed.road import Bump, ISORoad
 from testbed.vehicle import load_vehicle
@@ -48,6 +48,16 @@ def test_linear_simulation_rms_agrees_with_lyapunov_within_sampling_error(vehicl
     for k in TERMS:
         # 298 s is ~400 correlation times of the slowest mode: sampling error ~3 % (1 sigma)
         assert sim[k] == pytest.approx(exact[k], rel=0.10), k
+
+
+def test_physics_rms_agrees_with_the_linear_simulation_on_the_same_road(vehicle):
+    road = ISORoad(paper.ROAD_CLASS, seed=1)
+    physics = PhysicsRMS(road, SPEED, duration=3.0, settle=1.0)(vehicle)
+    linear = LinearSimRMS(road, SPEED, duration=3.0, settle=1.0)(vehicle)
+    for k in TERMS:
+        # same road samples; RK4 at 1 ms with the hfield force tyre matches the exact linear
+        # model to 0.01-0.02 % nRMS (DESIGN.md 4); no lift-off on class B at 40 km/h
+        assert physics[k] == pytest.approx(linear[k], rel=1e-3), k
 
 
 def test_pso_optimum_beats_the_paper_optimum_on_the_same_fitness(vehicle, lyapunov):
@@ -119,6 +129,18 @@ def _rrd_scalars(path, entity):
             values = [v[0] for v in batch.column("Scalars:scalars").to_pylist()]
             return [v for _, v in sorted(zip(k, values))]
     return None
+
+
+def test_physics_fitness_runs_through_the_command(tmp_path, capsys):
+    out = tmp_path / "best.toml"
+    argv = ["optimize", "--fitness", "physics", "--swarm", "2", "--iterations", "1", "--duration", "2.5",
+            "--out", str(out), "--json"]
+    assert main(argv) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["evaluator"].startswith("MuJoCo")
+    # the written car is the swarm's best: re-simulated, it scores the PSO's best exactly
+    assert data["fitness"]["ours"] == data["history"][-1]["best"]
+    assert load_vehicle(out).md == next(p["ours"] for p in data["parameters"] if p["name"] == "md")
 
 
 def test_same_seed_writes_the_same_vehicle_file(tmp_path, capsys):

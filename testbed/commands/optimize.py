@@ -14,13 +14,14 @@ from testbed import paper
 from testbed.commands._common import add_json, speed_ms
 from testbed.errors import TestbedError
 from testbed.optimize import history as hist
-from testbed.optimize.fitness import PAPER_BOUNDS, PARAMETERS, TERMS, LinearSimRMS, LyapunovRMS, check_bounds, check_weights
+from testbed.optimize.fitness import (PAPER_BOUNDS, PARAMETERS, TERMS, LinearSimRMS, LyapunovRMS, PhysicsRMS,
+                                      check_bounds, check_weights)
 from testbed.optimize.search import optimize_suspension
 from testbed.report import emit, table
 from testbed.road import ISORoad, parse_road
 from testbed.vehicle import SCHEMA, load_vehicle
 
-FITNESS_CHOICES = ("lyapunov", "linear")
+FITNESS_CHOICES = ("lyapunov", "linear", "physics")
 _UNITS = {k: unit for keys in SCHEMA.values() for k, (_, unit) in keys.items()}
 _TERM_UNITS = {"body_acc": "m/s^2", "susp_defl": "m", "dynamic_tyre_load": "N", "bearing_force": "N"}
 
@@ -28,13 +29,14 @@ _TERM_UNITS = {"body_acc": "m/s^2", "susp_defl": "m", "dynamic_tyre_load": "N", 
 def register(sub) -> None:
     p = sub.add_parser("optimize", help="PSO of the suspension and DVA parameters (eqs. 19-23); writes a vehicle file")
     p.add_argument("--vehicle", metavar="FILE", help="baseline vehicle TOML (default: the shipped Shao et al. car)")
-    p.add_argument("--road", default="iso-b", help="iso-a .. iso-h, or bump (linear fitness only); default iso-b")
+    p.add_argument("--road", default="iso-b", help="iso-a .. iso-h, or bump (linear, physics); default iso-b")
     p.add_argument("--speed-kmh", type=float, default=paper.ROAD_SPEED_KMH, help="forward speed, km/h (default 40)")
-    p.add_argument("--road-seed", type=int, default=0, help="seed of the simulated road profile (linear fitness)")
+    p.add_argument("--road-seed", type=int, default=0, help="seed of the simulated road profile (linear, physics)")
     p.add_argument("--fitness", default="lyapunov",
-                   help="RMS evaluator: lyapunov (exact, default) or linear (simulation of the linear model)")
-    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per candidate (linear; default 20)")
-    p.add_argument("--dt", type=float, default=1e-3, help="simulation step, s (linear; default 0.001)")
+                   help="RMS evaluator: lyapunov (exact, default), linear (simulation of the linear model) "
+                        "or physics (simulation of the MuJoCo model)")
+    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per candidate (linear, physics; default 20)")
+    p.add_argument("--dt", type=float, default=1e-3, help="simulation step, s (linear, physics; default 0.001)")
     p.add_argument("--iterations", type=int, default=paper.PSO_SETTINGS["iterations"], help="PSO iterations (default 20)")
     p.add_argument("--swarm", type=int, default=30, help="number of particles (default 30)")
     p.add_argument("--seed", type=int, default=0, help="PSO seed (default 0)")
@@ -92,6 +94,10 @@ def _evaluator(args, speed: float):
         if not isinstance(road, ISORoad):
             raise TestbedError("--fitness lyapunov needs an ISO road (iso-a .. iso-h); use --fitness linear for a bump", "road")
         return LyapunovRMS(road, speed)
+    if args.fitness == "physics":
+        from testbed.sim import PhysicsOptions
+
+        return PhysicsRMS(road, speed, duration=args.duration, options=PhysicsOptions(dt=args.dt))
     return LinearSimRMS(road, speed, duration=args.duration, dt=args.dt)
 
 

@@ -24,7 +24,8 @@ RMS evaluators (``vehicle -> {signal: rms}``, SI units; each also has
 * :class:`LinearSimRMS`: RMS of an exact (ZOH) simulation of the linear model over one
   seeded road profile (:mod:`testbed.linsim`), the first ``settle`` seconds dropped;
   every candidate sees the same road (common random numbers);
-* :class:`PhysicsRMS`: the same over the MuJoCo model (:mod:`testbed.sim`).
+* :class:`PhysicsRMS`: the same over the MuJoCo model (:func:`testbed.sim.simulate`,
+  RK4 at 1 ms with the force tyre by default), about 0.5 s per 20 s run.
 
 :class:`Fitness` evaluates a whole swarm, shape (swarm, d) -> (swarm,), in this process
 or across a process pool (``executor``); results do not depend on the pool.
@@ -168,6 +169,48 @@ class LinearSimRMS:
     def describe(self) -> str:
         return (f"linear-model simulation, {_road_name(self.road)} at {self.speed * 3.6:g} km/h, "
                 f"{self.duration:g} s at dt = {self.dt:g} s")
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsRMS:
+    """RMS over a run of the MuJoCo model (:func:`testbed.sim.simulate`, passive) on one road.
+
+    Same driving as :class:`LinearSimRMS` (``duration`` s at ``speed`` m/s, the first
+    ``settle`` s dropped on an ISO road); ``options`` are the physics options (step,
+    tyre model, ...; default :class:`testbed.sim.PhysicsOptions`). One car per call
+    (``block = 1``): spread the swarm over processes with ``workers``. A diverging run
+    stops the search with its :class:`TestbedError`.
+    """
+
+    road: Road
+    speed: float
+    duration: float = 20.0
+    settle: float = 2.0
+    options: object = None
+    block = 1
+
+    def __post_init__(self):
+        if not (self.duration > 0 and self.settle >= 0):
+            raise TestbedError("duration must be positive and settle >= 0", "duration")
+        if isinstance(self.road, ISORoad) and self.settle >= self.duration:
+            raise TestbedError(f"settle ({self.settle} s) must be shorter than duration ({self.duration} s)", "settle")
+        object.__setattr__(self, "_profile", self.road.profile(length=self.speed * self.duration + 1.0))
+
+    def __call__(self, vehicle: Vehicle) -> dict[str, float]:
+        from testbed.sim import simulate
+
+        ts = simulate(vehicle, self._profile, self.speed, self.duration, physics=self.options)
+        dt = float(ts["t"][1] - ts["t"][0])
+        skip = 0 if isinstance(self.road, Bump) else int(round(self.settle / dt))
+        return {k: float(np.sqrt(np.mean(np.asarray(ts[k])[skip:] ** 2))) for k in TERMS}
+
+    def many(self, vehicles: Sequence[Vehicle]) -> list[dict[str, float]]:
+        return [self(v) for v in vehicles]
+
+    def describe(self) -> str:
+        dt = getattr(self.options, "dt", None)
+        return (f"MuJoCo simulation, {_road_name(self.road)} at {self.speed * 3.6:g} km/h, {self.duration:g} s"
+                + (f" at dt = {dt:g} s" if dt else ""))
 
 
 def _road_name(road: Road) -> str:
