@@ -52,7 +52,7 @@ QUANTITIES = {
     "actuator": (("u_cmd", "u_applied"), "N"),
     "road_height": (("road_height",), "m"),
 }
-_COLORS = {"physics": (31, 119, 180), "linear": (255, 127, 14)}
+_PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75), (227, 119, 194))
 _LIMIT_COLOR = (214, 39, 40)
 # display geometry of the 3D view (m): rest heights of the body, motor and wheel centres,
 # box half sizes; the dynamic displacements are added at true scale.
@@ -108,7 +108,10 @@ def _log_bodies(rec, rr, plant: str, series: Mapping[str, np.ndarray], speed: fl
 
 def write_recording(path: str | Path, runs: Mapping[str, Mapping[str, np.ndarray]], vehicle: Vehicle,
                     profile: RoadProfile, speed: float, name: str, recording_id: str | None = None) -> Path:
-    """Write ``runs`` (plant name -> time series) to an .rrd file with its blueprint.
+    """Write ``runs`` (label -> time series) to an .rrd file with its blueprint.
+
+    The labels are usually the plants ("physics", "linear"); the demo records several
+    controllers on one plant the same way ("passive", "cor1", "thm1").
 
     Args:
         path: the .rrd file (written atomically).
@@ -130,13 +133,13 @@ def write_recording(path: str | Path, runs: Mapping[str, Mapping[str, np.ndarray
         t_ends = np.array([t_all.min(), t_all.max()])
         for q in quantities:
             cols, _ = QUANTITIES[q]
-            for plant, series in runs.items():
+            for k, (plant, series) in enumerate(runs.items()):
                 for col in cols:
                     if col not in series:
                         continue
                     leaf = plant if len(cols) == 1 else f"{plant}_{col.split('_', 1)[1]}"
                     entity = f"timeseries/{q}/{leaf}"
-                    rgb = _COLORS.get(plant, (120, 120, 120))
+                    rgb = _PALETTE[k % len(_PALETTE)]
                     if col == "u_cmd":
                         rgb = tuple(int(c * 0.55) for c in rgb)
                     rec.log(entity, rr.SeriesLines(colors=[rgb], names=[leaf]), static=True)
@@ -157,9 +160,9 @@ def write_recording(path: str | Path, runs: Mapping[str, Mapping[str, np.ndarray
         rec.flush()
         rec.disconnect()
         os.replace(tmp, path)
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:  # rerun reports file errors as RuntimeError
         tmp.unlink(missing_ok=True)
-        raise TestbedError(f"cannot write recording {path}: {exc.strerror or exc}", "out") from exc
+        raise TestbedError(f"cannot write recording {path}: {getattr(exc, 'strerror', None) or exc}", "out") from exc
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -167,11 +170,10 @@ def write_recording(path: str | Path, runs: Mapping[str, Mapping[str, np.ndarray
 
 
 def read_recording(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Read the scalar time series back: entity path -> (t in s, values).
+    """Read a recording back: entity path -> (t in s, values), sorted by time.
 
-    Also returns ``"__blueprints__"`` -> (count, empty) so a reader can check the layout
-    was stored, and ``"__entities__"`` is not included: every logged entity path with
-    scalars appears once.
+    Scalar series give 1-D values, the 3D boxes their centres (shape (k, 3)). The key
+    ``"__blueprints__"`` holds the number of blueprints stored in the file.
     """
     from rerun.chunk import RrdReader
 

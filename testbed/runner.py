@@ -188,9 +188,8 @@ def simulate_plant(sc: Scenario, vehicle: Vehicle, ctrl: Controller, profile: Ro
     """One plant of the scenario through :func:`testbed.sim.simulate`."""
     from testbed import sim
 
-    lam = 1.0 - sc["actuator.thrust_loss"]
-    actuator = _actuator_spec(sim, sc, lam, vehicle)
-    physics = _physics_options(sim, sc)
+    actuator = actuator_spec(sc)
+    physics = physics_options(sc)
     noise = None
     if sc["physics.sensor_noise"] > 0:
         noise = {name: sc["physics.sensor_noise"] for name in plant_of(sc, vehicle).y_names}
@@ -200,7 +199,11 @@ def simulate_plant(sc: Scenario, vehicle: Vehicle, ctrl: Controller, profile: Ro
                         one_sided_tyre=sc["physics.one_sided_tyre"], measured=sc["vehicle.measured"])
 
 
-def _actuator_spec(sim, sc: Scenario, lam: float, vehicle: Vehicle):
+def actuator_spec(sc: Scenario):
+    """The scenario's actuator chain as a :class:`testbed.sim.ActuatorSpec`."""
+    from testbed import sim
+
+    lam = 1.0 - sc["actuator.thrust_loss"]
     onset = sc["actuator.fault_onset"] or None  # 0: faulty from the start
     common = {"fault": lam, "fault_onset": onset, "umax": None if sc["actuator.saturation"] else math.inf}
     if sc["actuator.delay_profile"] == "varying":
@@ -208,7 +211,10 @@ def _actuator_spec(sim, sc: Scenario, lam: float, vehicle: Vehicle):
     return sim.ActuatorSpec(delay=sc["actuator.delay"], **common)
 
 
-def _physics_options(sim, sc: Scenario):
+def physics_options(sc: Scenario):
+    """The scenario's physics options as a :class:`testbed.sim.PhysicsOptions`."""
+    from testbed import sim
+
     return sim.PhysicsOptions(tyre=sc["physics.tyre"], dt=sc["physics.dt"], integrator=sc["physics.integrator"],
                               hfield_spacing=sc["physics.hfield_spacing"], bump_stops=sc["physics.bump_stops"],
                               tyre_radius=sc["physics.tyre_radius"])
@@ -269,6 +275,12 @@ def read_series(path: str | Path) -> dict[str, np.ndarray]:
     return {c: data[:, i] for i, c in enumerate(cols)}
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _finish(tmp: Path, final: Path) -> None:
     """Rename the complete temporary folder into place, replacing an older run."""
     old = None
@@ -321,6 +333,7 @@ def run_scenario(sc: Scenario, out: str | Path = "runs", record: bool = False, s
     profile = road_of(sc)
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}.tmp-", dir=out))
     try:
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; a run folder is not
         runs, plant_time = {}, {}
         for p in sc.plants:
             t1 = time.perf_counter()
@@ -329,7 +342,7 @@ def run_scenario(sc: Scenario, out: str | Path = "runs", record: bool = False, s
         metrics = compute_metrics(sc, vehicle, ctrl, runs)
         for p, series in runs.items():
             write_series(tmp, p, series, sc["outputs.series"])
-        ctrl.save(tmp / "controller.json")
+        (tmp / "controller.json").write_text(json.dumps(ctrl.to_dict(), indent=2) + "\n")
         t_rec = None
         if record or sc["outputs.record"]:
             from testbed.recording import write_recording

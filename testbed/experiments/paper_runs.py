@@ -1,0 +1,166 @@
+"""The paper's time-domain experiments, run from the shipped scenarios.
+
+Targets of ``testbed reproduce`` (each runs its scenarios through :func:`testbed.runner.run_many`
+into ``<out>/<target>/``, one folder per scenario, plus comparison plots
+``comparison_<plant>.png`` with every controller on one figure):
+
+* ``fig4``: Fig. 4-5, the bump (68) with 60 % thrust loss: passive, Kc ([43]), Kfinite ([4]),
+  output feedback I (Corollary 1). The paper gives plots only: we print peaks, RMS and limit
+  ratios, and the paper's qualitative claims checked against them.
+* ``fig7``, ``fig8``: Fig. 7-9, the bump with 30 % / 60 % thrust loss and a 5 ms delay:
+  passive, output feedback I and II (Theorem 1).
+* ``table3``: Table 3, class B at 40 km/h, 60 % loss: ours beside the paper's RMS, with ratios.
+* ``table4``: Table 4, class B at 40 km/h, 5 ms delay, 30 % and 60 % loss. Its "relative
+  dynamic tyre load" divides the RMS tyre load by (ms + mu) g, as the paper does.
+
+Ours come from both plants (MuJoCo physics and linear twin); the paper's numbers come from
+:mod:`testbed.paper` and are references only.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from testbed import paper
+from testbed.errors import TestbedError
+from testbed.plots import time_responses
+from testbed.report import table
+from testbed.runner import run_many, vehicle_of
+from testbed.scenario import load_scenario
+
+#: target -> (title, [(label, shipped scenario, paper key or None)])
+GROUPS = {
+    "fig4": ("Fig. 4-5: bump, 60 % thrust loss", [
+        ("passive", "bump_passive", None), ("Kc", "bump_60loss_kc", None),
+        ("Kfinite", "bump_60loss_kfinite", None), ("cor1", "bump_60loss_cor1", None)]),
+    "fig7": ("Fig. 7 and 9a: bump, 30 % thrust loss, 5 ms delay", [
+        ("passive", "bump_passive", None), ("cor1", "bump_30loss_5ms_cor1", None),
+        ("thm1", "bump_30loss_5ms_thm1", None)]),
+    "fig8": ("Fig. 8 and 9b: bump, 60 % thrust loss, 5 ms delay", [
+        ("passive", "bump_passive", None), ("cor1", "bump_60loss_5ms_cor1", None),
+        ("thm1", "bump_60loss_5ms_thm1", None)]),
+    "table3": ("Table 3: class B at 40 km/h, 60 % thrust loss (RMS)", [
+        ("passive", "isob_passive", "passive"), ("Kc", "isob_60loss_kc", "Kc"),
+        ("Kfinite", "isob_60loss_kfinite", "Kfinite"), ("cor1", "isob_60loss_cor1", "cor1")]),
+    "table4": ("Table 4: class B at 40 km/h, 5 ms delay (RMS)", [
+        ("passive", "isob_passive", "passive"), ("cor1 30 %", "isob_30loss_5ms_cor1", "cor1_30loss"),
+        ("thm1 30 %", "isob_30loss_5ms_thm1", "thm1_30loss"), ("cor1 60 %", "isob_60loss_5ms_cor1", "cor1_60loss"),
+        ("thm1 60 %", "isob_60loss_5ms_thm1", "thm1_60loss")]),
+}
+_QUANTITIES = ("body_acc", "susp_defl", "dynamic_tyre_load", "bearing_force", "u_applied")
+
+
+def run_group(target: str, out: str | Path, plant: str | None = None, duration: float | None = None,
+              record: bool = False, log=None) -> dict:
+    """Run one target's scenarios; return the data for :func:`render`."""
+    title, members = GROUPS[target]
+    folder = Path(out) / target
+    overrides = {k: v for k, v in (("plant", plant), ("duration", duration)) if v is not None}
+    scenarios = [load_scenario(name).with_overrides(overrides) for _, name, _ in members]
+    results = run_many(scenarios, folder, record=record, log=log)
+    failed = [r for r in results if not r.ok]
+    if failed:
+        raise TestbedError(f"{target}: run {failed[0].name} failed: {failed[0].error}", "reproduce")
+    vehicle = vehicle_of(scenarios[0])
+    rows, plots = [], []
+    reference = paper.TABLE3 if target == "table3" else paper.TABLE4 if target == "table4" else None
+    for plant_name in results[0].metrics["plants"]:
+        for (label, name, key), r in zip(members, results):
+            m = r.metrics["plants"][plant_name]
+            for q in _QUANTITIES:
+                if q not in m["rms"]:
+                    continue
+                row = {"plant": plant_name, "controller": label, "quantity": q, "rms": m["rms"][q],
+                       "peak": m["peak"][q]}
+                if reference is not None:
+                    ours, ref = row["rms"], None
+                    if target == "table4" and q == "dynamic_tyre_load":
+                        row["quantity"] = "relative_tyre_load"
+                        ours = row["rms"] / ((vehicle.ms + vehicle.mu) * vehicle.g)
+                        row["rms"], row["peak"] = ours, row["peak"] / ((vehicle.ms + vehicle.mu) * vehicle.g)
+                        ref = reference[key]["relative_tyre_load"]
+                    else:
+                        ref = reference[key].get(q)
+                    row["paper"] = ref
+                    row["ratio"] = ours / ref if ref else None
+                rows.append(row)
+        series = {label: r.series[plant_name] for (label, _, _), r in zip(members, results)}
+        png = folder / f"comparison_{plant_name}.png"
+        time_responses(png, series, vehicle, title=f"{title} ({plant_name})",
+                       t_max=None if reference is not None else 2.5)
+        plots.append(str(png))
+    limits = [{"plant": p, "controller": label, **r.metrics["plants"][p]["limits"],
+               "limits_ok": r.metrics["plants"][p]["limits_ok"]}
+              for (label, _, _), r in zip(members, results) for p in r.metrics["plants"]]
+    claims = _claims(target, rows)
+    return {"target": target, "title": title, "rows": rows, "limits": limits, "claims": claims,
+            "plots": plots, "folders": [str(r.folder) for r in results], "has_paper": reference is not None}
+
+
+def _value(rows, plant, controller, quantity, stat="rms"):
+    return next(r[stat] for r in rows if r["plant"] == plant and r["controller"] == controller
+                and r["quantity"] == quantity)
+
+
+def _claims(target: str, rows: list[dict]) -> list[dict]:
+    """The paper's qualitative statements about a figure or table, checked on our numbers."""
+    out = []
+    for plant in dict.fromkeys(r["plant"] for r in rows):
+        def claim(text, holds):
+            out.append({"plant": plant, "claim": text, "holds": bool(holds)})
+
+        acc = lambda c, s="rms": _value(rows, plant, c, "body_acc", s)  # noqa: E731
+        if target in ("fig4", "table3"):
+            claim("output feedback I lowers the RMS body acceleration below the passive car",
+                  acc("cor1") < acc("passive"))
+            claim("output feedback I has the lowest RMS body acceleration of the active controllers",
+                  acc("cor1") <= min(acc("Kc"), acc("Kfinite")))
+        if target in ("fig7", "fig8"):
+            claim("output feedback II has a lower RMS body acceleration than output feedback I",
+                  acc("thm1") < acc("cor1"))
+            claim("output feedback II has a lower RMS body acceleration than the passive car",
+                  acc("thm1") < acc("passive"))
+            claim("output feedback I is worse than the passive car with the delay (RMS body acceleration)",
+                  acc("cor1") > acc("passive"))
+        if target == "table4":
+            for loss in ("30 %", "60 %"):
+                claim(f"with {loss} loss and 5 ms delay, II beats I (RMS body acceleration)",
+                      acc(f"thm1 {loss}") < acc(f"cor1 {loss}"))
+                claim(f"with {loss} loss and 5 ms delay, I is worse than passive (RMS body acceleration)",
+                      acc(f"cor1 {loss}") > acc("passive"))
+    return out
+
+
+def render(data: dict) -> str:
+    rows = data["rows"]
+    if data["has_paper"]:
+        body = [[r["plant"], r["controller"], r["quantity"], r["rms"], r["paper"], r["ratio"]] for r in rows]
+        parts = [table(body, ["plant", "controller", "quantity", "ours (RMS)", "paper", "ours/paper"],
+                       title=data["title"])]
+    else:
+        body = [[r["plant"], r["controller"], r["quantity"], r["rms"], r["peak"]] for r in rows]
+        parts = [table(body, ["plant", "controller", "quantity", "RMS", "peak"],
+                       title=data["title"] + " (the paper shows plots only)")]
+    lim = [[r["plant"], r["controller"], r.get("stroke"), r.get("tyre_load"), r.get("bearing"),
+            r.get("actuator"), r["limits_ok"]] for r in data["limits"]]
+    parts.append(table(lim, ["plant", "controller", "stroke", "tyre load", "bearing", "actuator", "limits ok"],
+                       title="hard limits (peak / limit)"))
+    if data["claims"]:
+        parts.append(table([[c["plant"], c["claim"], c["holds"]] for c in data["claims"]],
+                           ["plant", "paper's claim", "holds here"], title="the paper's statements"))
+    parts.append("plots: " + ", ".join(data["plots"]))
+    return "\n\n".join(parts)
+
+
+def _runner(target):
+    def run(args):
+        out = getattr(args, "out", None) or "runs/reproduce"
+        data = run_group(target, out, log=lambda msg: print(msg, file=sys.stderr))
+        return data, render
+    run.__name__ = f"run_{target}"
+    return run
+
+
+run_fig4, run_fig7, run_fig8 = _runner("fig4"), _runner("fig7"), _runner("fig8")
+run_table3, run_table4 = _runner("table3"), _runner("table4")
