@@ -3,8 +3,8 @@ against scipy's differential evolution on the same fitness, side by side in one 
 
     python benchmarks/bench_pso.py [--repeat 3]
 
-Prints, for the Lyapunov fitness and the linear-simulation fitness (20 s at dt = 1 ms, the
-command's default), the evaluations per second; then the default PSO run (30 particles,
+Prints, for the Lyapunov fitness, the linear-simulation fitness (20 s at dt = 1 ms, the
+command's default) and the MuJoCo fitness (same driving), the evaluations per second; then the default PSO run (30 particles,
 20 iterations, seed 0, Lyapunov fitness, eq. (23) bounds) and differential evolution
 (scipy defaults, seed 0) on the same fitness: wall time, evaluations, fitness, and the
 ratios, and one default PSO run on the linear fitness. Target (issue 6): the default Lyapunov run in under 10 s. Times are the best of
@@ -20,7 +20,7 @@ import numpy as np
 from scipy.optimize import differential_evolution
 
 from testbed import paper
-from testbed.optimize.fitness import PAPER_BOUNDS, PARAMETERS, Fitness, LinearSimRMS, LyapunovRMS
+from testbed.optimize.fitness import PAPER_BOUNDS, PARAMETERS, Fitness, LinearSimRMS, LyapunovRMS, PhysicsRMS
 from testbed.optimize.pso import minimize
 from testbed.report import table
 from testbed.road import ISORoad
@@ -53,10 +53,11 @@ def main() -> None:
         "lyapunov": LyapunovRMS(road, speed),
         "linear (20 s, dt 1 ms), blocks of 8": LinearSimRMS(road, speed, duration=20.0),
         "linear (20 s, dt 1 ms), one by one": LinearSimRMS(road, speed, duration=20.0, block=1),
+        "physics (MuJoCo, 20 s, dt 1 ms)": PhysicsRMS(road, speed, duration=20.0),
     }
     for label, rms in evaluators.items():
         fit = Fitness(vehicle, rms)
-        batch = swarm if label == "lyapunov" else swarm[:16]
+        batch = swarm if label == "lyapunov" else swarm[:2] if label.startswith("physics") else swarm[:16]
         t, _ = _best_of(args.repeat, lambda: fit(batch))
         rate = batch.shape[0] / t
         rows.append([label, rate, 1e3 / rate, 630 / rate])

@@ -166,6 +166,7 @@ def test_same_seed_writes_the_same_vehicle_file(tmp_path, capsys):
     (["--params", "md,kt"], "--params"),
     (["--history", "h.txt"], "--history must end in"),
     (["--workers", "0"], "--workers must be"),
+    (["--acc-norm", "-1"], "normaliser must be positive"),
 ])
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, monkeypatch, extra, says):
     monkeypatch.chdir(tmp_path)
