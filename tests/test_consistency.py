@@ -1,0 +1,53 @@
+"""Linear-vs-physics consistency (the design card's used-by line): MuJoCo model against the linear twin.
+
+nRMS = RMS(physics - linear) / RMS(linear), as a fraction; the linear twin clips the tyre
+force at zero (the bump lifts the wheel off, DESIGN.md section 2).
+"""
+
+import pytest
+
+from testbed.sim.consistency import CASES, linearisation, run_case, static_deflection
+
+CASE = {c.name: c for c in CASES}
+
+
+@pytest.mark.parametrize("dva", [True, False], ids=["dva", "iwm"])
+def test_linearisation_eigenvalues_match_analytic_A_within_1e_minus_4(vehicle, dva):
+    # 1e-4 relative (issue 4); RK4's eigenvalue error at dt = 1 ms is (|lambda| dt)^4 / 120 ~ 3e-7.
+    r = linearisation(vehicle, dva)
+    assert r["max_rel_err"] < 1e-4
+
+
+def test_static_tyre_deflection_is_load_over_kt_within_point01_percent(vehicle):
+    # released from unloaded springs; 0.01 % is the issue's bound (the tyre is an exact kt spring)
+    r = static_deflection(vehicle)
+    assert r["rel_err"] < 1e-4
+
+
+@pytest.mark.parametrize("name", ["bump_passive", "bump_lqg", "bump_lqr"])
+def test_bump_force_tyre_nrms_below_point05_percent(vehicle, name):
+    # 0.05 % (issue 4); measured 1e-7 .. 5.4e-6: RK4 at 1 ms against the exact matrix exponential
+    r = run_case(vehicle, CASE[name], "force")
+    assert max(r["nrms"].values()) <= 5e-4, r["nrms"]
+    assert r["speed_dev"] <= 1e-4  # forward speed constant within 0.01 %
+
+
+def test_bump_lifts_the_wheel_off_so_the_one_sided_tyre_matters(vehicle):
+    # DESIGN.md section 2: the bump as specified lifts the wheel off the road even when linear
+    r = run_case(vehicle, CASE["bump_passive"], "force")
+    assert r["lift_off_fraction"] > 0.01
+
+
+@pytest.mark.parametrize("name", ["bump_passive", "bump_lqg"])
+def test_bump_contact_tyre_nrms_below_1_percent(vehicle, name):
+    # 1 % (issue 4); measured 0.2 .. 0.53 % at dt = 1e-4 (patch inertia and soft contact at touch-down)
+    r = run_case(vehicle, CASE[name], "contact")
+    assert max(r["nrms"].values()) <= 1e-2, r["nrms"]
+    assert r["speed_dev"] <= 1e-4
+
+
+def test_iso_b_with_fault_and_delay_nrms_below_point1_percent(vehicle):
+    # 0.1 % (issue 4): class B, 40 km/h, 20 s, lambda = 0.4, 5 ms delay; measured ~4e-7
+    r = run_case(vehicle, CASE["iso_b_40kmh_fault04_delay5ms"], "force")
+    assert max(r["nrms"].values()) <= 1e-3, r["nrms"]
+    assert r["speed_dev"] <= 1e-4
