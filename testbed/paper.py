@@ -50,3 +50,15 @@ TABLE4 = {
     "thm1_60loss": {"body_acc": 0.1369, "susp_defl": 7.2105e-4, "relative_tyre_load": 0.0285,
                     "bearing_force": 69.3987, "u_applied": 15.2151},
 }
+
+#: Section 5.2: the two state-feedback gains the paper quotes, as printed (N per state unit, state
+#: order of the plant). The printed sign destabilises the model with u = +lambda K x; the paper's
+#: simulations use u = -lambda K x (DESIGN.md section 2). [4] finite-frequency, [43] fuzzy (Kc).
+K_FINITE = (3.895e4, 1.004e4, -0.195e4, 0.018e4, -4.352e4, 0.073e4)
+K_C = (-0.681e4, 0.487e4, -0.012e4, 0.025e4, -6.885e4, -0.029e4)
+
+#: Section 5.2: the minimum guaranteed H-infinity index gamma (w -> body acceleration) of the
+#: Corollary 1 design and of the Theorem 1 design at d = 5 ms, rho = 1, theta_R = 1 (the fault
+#: interval is not stated).
+GAMMA = {"cor1": 4.52, "thm1": 6.36}
+THM1_SETTINGS = {"delay": 0.005, "rho": 1.0, "theta_r": 1.0}

@@ -1,0 +1,45 @@
+"""Small cvxpy helpers shared by the LMI designs: solve without trusting the status.
+
+``solve`` runs Clarabel and returns (ok, iterations, status); cvxpy raises
+``SolverError`` for Clarabel's InsufficientProgress, which counts as a failure here.
+Every design then re-checks its LMIs numerically with :func:`max_eig` on the values
+the solver returned, so a status of "optimal" alone never makes a controller.
+"""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+
+#: Clarabel settings: tight enough for controller reconstruction, bounded in time.
+SOLVER_OPTS = {"max_iter": 200, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8,
+               # chordal decomposition made these small dense SDPs slower and less accurate here;
+               # one thread: the machine is shared and the problems are small.
+               "chordal_decomposition_enable": False, "max_threads": 1}
+
+
+def sym(block) -> cp.Expression:
+    """The symmetric part of a square cvxpy expression (the LMIs are built as full blocks)."""
+    return 0.5 * (block + block.T)
+
+
+def solve(problem: cp.Problem) -> tuple[bool, int, str]:
+    try:
+        problem.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
+    except cp.error.SolverError as exc:  # Clarabel InsufficientProgress and friends
+        return False, _iters(problem), f"solver error: {str(exc).splitlines()[0]}"
+    ok = problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+    return ok, _iters(problem), str(problem.status)
+
+
+def _iters(problem: cp.Problem) -> int:
+    try:
+        return int(problem.solver_stats.num_iters or 0)
+    except (AttributeError, TypeError):
+        return 0
+
+
+def max_eig(expr) -> float:
+    """Largest eigenvalue of the numeric value of a symmetric cvxpy expression."""
+    value = np.asarray(expr.value, float)
+    return float(np.max(np.linalg.eigvalsh(0.5 * (value + value.T))))

@@ -1,0 +1,150 @@
+"""The certificate: an independent check of a controller on a plant, trusting no solver.
+
+    cert = verify(controller, plant, (0.4, 1.0), delay=0.005, rate_hz=1000.0)
+    cert["passed"], cert["checks"]["hinf"]["worst_norm"], ...
+
+Checks (each a dict with its own ``passed`` and numbers), over ``n_grid`` (>= 61) fault
+levels evenly spaced on [lo, hi] (both ends included):
+
+* ``stability``: largest real part of the delay-free closed-loop poles at every level.
+* ``hinf``: worst H-infinity norm w -> z1 (Hamiltonian bisection, :func:`analysis.hinf_norm`)
+  against the claimed gamma (``controller.gamma``; no claim = nothing to exceed).
+* ``delay_margin``: exact smallest destabilising delay at every level; must exceed the design
+  delay (if any).
+* ``hinf_delay`` (design delay > 0): worst norm of the delay system at the design delay by a
+  refined frequency sweep, against the claimed gamma.
+* ``energy_to_peak``: for each z2 row and u, the peak per unit sqrt(energy) (H2 norm = Gramian)
+  times sqrt(wmax), wmax = rho / gamma^2 (the disturbance energy the design assumed), against
+  the limit; worst over the grid and over delay 0 and the design delay.
+* ``conditioning``: cond([X I; I Y]) of the reconstruction (from the design record) below 1e9.
+* ``sampled``: exact ZOH discretisation of plant and controller at ``rate_hz`` (with the design
+  delay as whole samples) has spectral radius < 1 at every level; reports the fastest
+  controller pole against the sample rate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controllers import analysis
+from controllers.law import Controller
+from testbed.errors import TestbedError
+from testbed.plant import LinearPlant
+
+MIN_GRID = 61
+#: cond([X I; I Y]) above this means the reconstruction cannot be trusted.
+MAX_CONDITION = 1e9
+#: the claimed gamma may be met to this relative precision of the norm computation.
+NORM_RTOL = 1e-6
+
+
+def check_interval(lambda_range) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in lambda_range)
+    except (TypeError, ValueError):
+        raise TestbedError(f"fault interval must be two numbers lo, hi; got {lambda_range!r}", "lambda") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo <= 0 or hi < lo:
+        raise TestbedError(
+            f"fault interval [{lo}, {hi}] is empty, inverted or not positive; accepted: 0 < lo <= hi", "lambda")
+    return lo, hi
+
+
+def check_delay(delay: float, mu: float = 0.0) -> tuple[float, float]:
+    if not math.isfinite(delay) or delay < 0:
+        raise TestbedError(f"delay must be >= 0 s, got {delay}", "delay")
+    if not math.isfinite(mu) or mu < 0 or mu >= 1:
+        raise TestbedError(f"delay rate bound mu must be in [0, 1), got {mu}", "mu")
+    return float(delay), float(mu)
+
+
+def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay: float | None = None,
+           rate_hz: float = 1000.0, n_grid: int = MIN_GRID, rho: float | None = None,
+           gamma: float | None = None) -> dict:
+    """Certificate of ``controller`` on ``plant`` (see module docstring). Never raises on a failing check.
+
+    Defaults come from ``controller.design`` (lambda_range, delay, rho) and ``controller.gamma``.
+    """
+    design = controller.design or {}
+    lo, hi = check_interval(lambda_range if lambda_range is not None else design.get("lambda_range", (1.0, 1.0)))
+    delay, _ = check_delay(float(delay if delay is not None else design.get("delay", 0.0)))
+    if n_grid < MIN_GRID:
+        raise TestbedError(f"n_grid must be >= {MIN_GRID}, got {n_grid}", "n_grid")
+    if not rate_hz > 0:
+        raise TestbedError(f"rate_hz must be positive, got {rate_hz}", "rate_hz")
+    rho = float(rho if rho is not None else design.get("rho", 1.0))
+    claimed = gamma if gamma is not None else controller.gamma
+    controller.check_plant(plant.states)
+    lams = np.linspace(lo, hi, n_grid) if hi > lo else np.array([lo])
+    loops = [analysis.closed_loop(plant, controller, lam) for lam in lams]
+
+    checks: dict[str, dict] = {}
+    poles = np.array([analysis.max_real_pole(cl.A) for cl in loops])
+    stable = bool(np.all(poles < 0))
+    checks["stability"] = {"passed": stable, "max_real_pole_lo": float(poles[0]), "max_real_pole_hi": float(poles[-1]),
+                           "worst_max_real_pole": float(poles.max()), "at_lambda": float(lams[int(poles.argmax())]),
+                           "levels": int(lams.size)}
+
+    norms = np.array([analysis.hinf_norm(cl.A, cl.Bw, cl.C0 + cl.C1d)[1] for cl in loops])
+    k = int(np.argmax(norms))
+    worst = float(norms[k])
+    checks["hinf"] = {"passed": bool(stable and (claimed is None or worst <= claimed * (1 + NORM_RTOL))),
+                      "worst_norm": worst, "at_lambda": float(lams[k]), "gamma_claimed": claimed,
+                      "method": "Hamiltonian bisection (Bruinsma-Steinbuch), upper bound"}
+
+    margins = np.array([analysis.delay_margin(cl) if p < 0 else 0.0 for cl, p in zip(loops, poles)])
+    k = int(np.argmin(margins))
+    checks["delay_margin"] = {"passed": bool(stable and margins[k] > delay), "min_margin_s": float(margins[k]),
+                              "at_lambda": float(lams[k]), "design_delay_s": delay,
+                              "method": "exact frequency-domain crossing test"}
+
+    delays = [0.0]
+    if delay > 0:
+        delays.append(delay)
+        ok_delay = checks["delay_margin"]["passed"]
+        dn = [analysis.delay_hinf_norm(cl, delay)[0] if ok_delay else np.inf for cl in loops]
+        k = int(np.argmax(dn))
+        checks["hinf_delay"] = {"passed": bool(ok_delay and (claimed is None or dn[k] <= claimed * (1 + 1e-4))),
+                                "worst_norm": float(dn[k]), "at_lambda": float(lams[k]), "delay_s": delay,
+                                "gamma_claimed": claimed, "method": "dense frequency sweep, locally refined"}
+
+    g_energy = claimed if claimed is not None else max(worst, checks.get("hinf_delay", {}).get("worst_norm", 0.0))
+    wmax = rho / g_energy ** 2 if np.isfinite(g_energy) and g_energy > 0 else 0.0
+    names = [*plant.z2_names, "u"]
+    limits = np.append(plant.z2_limits, plant.umax)
+    peaks = np.zeros(len(names))
+    if stable:
+        for tau in delays:
+            if tau > 0 and not checks["delay_margin"]["passed"]:
+                peaks[:] = np.inf
+                break
+            for cl in loops:
+                rows = np.vstack([cl.E0, np.zeros_like(cl.U1)])
+                rows_d = np.vstack([cl.E1, cl.U1])
+                peaks = np.maximum(peaks, analysis.energy_to_peak(cl, rows, rows_d, tau) * math.sqrt(wmax))
+    else:
+        peaks[:] = np.inf
+    checks["energy_to_peak"] = {
+        "passed": bool(np.all(peaks <= limits * (1 + 1e-6))), "rho": rho, "wmax": wmax, "gamma_used": g_energy,
+        "rows": [{"name": nme, "peak": float(p), "limit": float(lim), "ratio": float(p / lim)}
+                 for nme, p, lim in zip(names, peaks, limits)]}
+
+    cond = (design.get("conditioning") or {}).get("cond_XI")
+    checks["conditioning"] = {"passed": cond is None or cond < MAX_CONDITION, "cond_XI": cond,
+                              "limit": MAX_CONDITION, "cond_M": (design.get("conditioning") or {}).get("cond_M"),
+                              "cond_N": (design.get("conditioning") or {}).get("cond_N")}
+
+    dt = 1.0 / rate_hz
+    steps = int(round(delay / dt))
+    rad = max(float(np.max(np.abs(np.linalg.eigvals(analysis.sampled_loop(plant, controller, lam, dt, s)))))
+              for lam in lams for s in sorted({0, steps}))
+    fastest = float(np.max(np.abs(np.linalg.eigvals(controller.Ak)))) if controller.order else 0.0
+    fastest_cl = max(float(np.max(np.abs(np.linalg.eigvals(cl.A)))) for cl in loops)
+    checks["sampled"] = {"passed": bool(rad < 1.0), "rate_hz": rate_hz, "delay_steps": steps,
+                         "max_spectral_radius": rad, "fastest_controller_pole_rad_s": fastest,
+                         "fastest_controller_pole_times_dt": fastest * dt,
+                         "fastest_closed_loop_pole_rad_s": fastest_cl, "nyquist_rad_s": math.pi * rate_hz}
+
+    return {"passed": all(c["passed"] for c in checks.values()), "lambda_range": [lo, hi], "levels": int(lams.size),
+            "delay_s": delay, "rate_hz": rate_hz, "gamma_claimed": claimed, "checks": checks}

@@ -1,0 +1,144 @@
+"""Corollary 1 (paper eqs. 55-67): fault-tolerant dynamic output-feedback H-infinity design.
+
+Plant (scaled, see ``_scaling``): ``x' = A x + B1 w + B2 u``, ``z1 = C1 x + D1 u``,
+``z2 = C2 x + D2 u`` (limits 1 after scaling), ``y = Cy x``; the actuator applies
+``u = lambda u_d`` with ``lambda = lm + N0 lc`` in ``[lo, hi]`` (``|N0| <= 1``).
+Controller: ``xk' = Ak xk + Bk y``, ``u_d = Ck xk`` (order n).
+
+Change of variables (P = [[Y, N], [N^T, *]], P^-1 = [[X, M], [M^T, *]], M N^T = I - X Y)::
+
+    Ahat = Y A X + N Bk Cy X + N Ak M^T + lm Y B2 Ck M^T,   Bhat = N Bk,   Chat = Ck M^T
+
+H-infinity LMI (61), with the fault handled by the norm-bound lemma (scalar ``eps1``,
+searched in 1-D because ``eps1`` multiplies ``Y B2``; ``-1 + eps1 D1^2 < 0`` bounds it)::
+
+    [ Lam11   [B1;Y B1]   Lam13      eps1 [B2; Y B2]   [lc Chat^T; 0] ]
+    [  *        -g          0            0                 0          ]
+    [  *         *         -1          eps1 D1             0          ]   < 0,   g = gamma^2
+    [  *         *          *          -eps1               0          ]
+    [  *         *          *            *               -eps1        ]
+
+    Lam11 = He([A X + lm B2 Chat, A; Ahat, Y A + Bhat Cy]),  Lam13 = [(C1 X + lm D1 Chat)^T; C1^T]
+
+Constraints (62)-(63) (energy-to-peak, ``x^T P x < rho``): for each z2 row q and for u,
+``rho Cbar^T Cbar <= limit^2 P`` in the form ``[[X, I], [I, Y]]``-Schur complement. They are
+affine in lambda, so they are imposed exactly at the two ends of the fault interval
+(no eps2, eps3: the paper's norm-bound versions are more conservative; docs/synthesis.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cvxpy as cp
+import numpy as np
+
+from controllers._lmi import max_eig, solve, sym
+from controllers._scaling import ScaledPlant
+
+#: strictness margin of every LMI in the scaled problem.
+MARGIN = 1e-7
+#: a solve counts only if every LMI holds on the returned values to this relative residual
+#: (the certificate then checks the controller itself).
+RESIDUAL = 1e-7
+
+
+@dataclasses.dataclass
+class Sdp:
+    ok: bool
+    g: float
+    iterations: int
+    status: str
+    values: dict
+    lmi_max_eig: float
+
+
+class Problem:
+    """(61)-(64) for the fault interval [lo, hi], compiled once; ``eps1`` (and g) are parameters.
+
+    mode ``"min"``: minimise g = gamma^2. mode ``"conditioned"``: g fixed; maximise the
+    smallest eigenvalue of [[X, I], [I, Y]] with X, Y <= ``bound`` I (a well-conditioned
+    reconstruction; DESIGN.md section 3).
+    """
+
+    def __init__(self, sp: ScaledPlant, lo: float, hi: float, rho: float, constraints: bool, mode: str = "min"):
+        n, m = sp.n, sp.Cy.shape[0]
+        self.sp, self.lm, self.lc = sp, 0.5 * (lo + hi), 0.5 * (hi - lo)
+        lm, lc = self.lm, self.lc
+        A, B1, B2, C1, D1, C2, D2, Cy = sp.A, sp.B1, sp.B2, sp.C1, sp.D1, sp.C2, sp.D2, sp.Cy
+        X = cp.Variable((n, n), symmetric=True)
+        Y = cp.Variable((n, n), symmetric=True)
+        Ah = cp.Variable((n, n))
+        Bh = cp.Variable((n, m))
+        Ch = cp.Variable((1, n))
+        self.eps = cp.Parameter(nonneg=True, value=1.0)
+        self.bound = cp.Parameter(nonneg=True, value=1.0)
+        g = cp.Variable() if mode == "min" else cp.Parameter(nonneg=True, value=1.0)
+        I, Z = np.eye(n), np.zeros
+        AA = cp.bmat([[A @ X + lm * B2 @ Ch, A], [Ah, Y @ A + Bh @ Cy]])
+        BB = cp.vstack([B1, Y @ B1])
+        CC = cp.hstack([C1 @ X + lm * D1 @ Ch, C1])
+        one = np.eye(1)
+        rows = [[AA + AA.T, BB, CC.T], [BB.T, -cp.reshape(g, (1, 1), order="C"), Z((1, 1))], [CC, Z((1, 1)), -one]]
+        if lc > 0:
+            Hx = cp.vstack([B2, Y @ B2])
+            E = cp.hstack([lc * Ch, Z((1, n))])
+            rows[0] += [self.eps * Hx, E.T]
+            rows[1] += [Z((1, 1)), Z((1, 1))]
+            rows[2] += [self.eps * D1, Z((1, 1))]
+            rows.append([self.eps * Hx.T, Z((1, 1)), self.eps * D1.T, -self.eps * one, Z((1, 1))])
+            rows.append([E, Z((1, 1)), Z((1, 1)), Z((1, 1)), -self.eps * one])
+        L = sym(cp.bmat(rows))
+        XI = sym(cp.bmat([[X, I], [I, Y]]))
+        cons = [L << -MARGIN * np.eye(L.shape[0]), XI >> MARGIN * np.eye(2 * n)]
+        self.blocks = [-L, XI]
+        if constraints:
+            # Rows without D2 do not depend on lambda; |u| is largest at lambda = hi.
+            outs = [cp.hstack([C2[q:q + 1] @ X + lam * D2[q:q + 1] @ Ch, C2[q:q + 1]])
+                    for q in range(C2.shape[0]) for lam in (sorted({lo, hi}) if np.any(D2[q]) else [hi])]
+            outs.append(cp.hstack([hi * Ch, Z((1, n))]))
+            for row in outs:
+                blk = sym(cp.bmat([[XI, np.sqrt(rho) * row.T], [np.sqrt(rho) * row, one]]))
+                self.blocks.append(blk)
+                cons.append(blk >> MARGIN * np.eye(2 * n + 1))
+        if mode == "min":
+            # The infimum sits at Y -> infinity (DESIGN.md section 3); a generous bound keeps
+            # Clarabel's iterates finite without moving the optimum measurably.
+            cons += [X << self.bound * I, Y << self.bound * I]
+            objective = cp.Minimize(g)
+        else:
+            t = cp.Variable()
+            cons += [XI >> t * np.eye(2 * n), X << self.bound * I, Y << self.bound * I]
+            objective = cp.Maximize(t)
+        self.g = g
+        self.vars = {"X": X, "Y": Y, "Ah": Ah, "Bh": Bh, "Ch": Ch}
+        self.problem = cp.Problem(objective, cons)
+
+    def solve(self, eps: float, g: float | None = None, bound: float | None = None) -> Sdp:
+        self.eps.value = eps
+        if g is not None:
+            self.g.value = g
+        if bound is not None:
+            self.bound.value = bound
+        ok, iters, status = solve(self.problem)
+        if not ok or self.vars["X"].value is None:
+            return Sdp(False, np.inf, iters, status, {}, np.inf)
+        # Numerical check of every LMI on the returned values (relative to its size).
+        worst = max(-min(np.linalg.eigvalsh(b.value)) / max(1.0, np.abs(b.value).max()) for b in self.blocks)
+        values = {k: v.value.copy() for k, v in self.vars.items()}
+        return Sdp(worst < RESIDUAL, float(self.g.value), iters, status, values, worst)
+
+
+def reconstruct(sp: ScaledPlant, values: dict, lm: float):
+    """Controller (scaled coordinates) from X, Y, Ahat, Bhat, Chat (eqs. 65-67), with M N^T = I - X Y."""
+    X, Y, Ah, Bh, Ch = (values[k] for k in ("X", "Y", "Ah", "Bh", "Ch"))
+    U, s, Vt = np.linalg.svd(np.eye(sp.n) - X @ Y)
+    M = U * np.sqrt(s)
+    N = Vt.T * np.sqrt(s)
+    Bk = np.linalg.solve(N, Bh)
+    Ck = np.linalg.solve(M, Ch.T).T
+    rest = Ah - Y @ sp.A @ X - N @ Bk @ sp.Cy @ X - lm * Y @ sp.B2 @ Ch
+    Ak = np.linalg.solve(N, np.linalg.solve(M, rest.T).T)
+    cond = {"cond_XI": float(np.linalg.cond(np.block([[X, np.eye(sp.n)], [np.eye(sp.n), Y]]))),
+            "cond_M": float(np.linalg.cond(M)), "cond_N": float(np.linalg.cond(N))}
+    return Ak, Bk, Ck, cond
