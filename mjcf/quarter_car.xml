@@ -25,7 +25,7 @@
   <visual><global offwidth="1280" offheight="720"/></visual>
   <default>
     <default class="visual"><geom contype="0" conaffinity="0" group="1"/></default>
-    <joint armature="0" damping="0" stiffness="0" limited="false"/>
+    <joint armature="0" damping="0" stiffness="0"/>
   </default>
   <asset>
     <hfield name="road" $hfield_source size="$hf_rx $hf_ry $hf_rz $hf_base"/>

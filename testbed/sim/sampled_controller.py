@@ -9,8 +9,10 @@ At the sample instants ``t_j = j Tc`` the controller reads its measurement and u
   ``[Phi, G_y, G_d]`` is the exact zero-order-hold discretisation (one matrix exponential)
   of ``xk' = Ak xk + Bk y + Akd xk(t - d)`` with ``y`` and the delayed state held over the
   sample. The delayed state is linear interpolation of the stored samples at
-  ``t_j - d(t_j)`` (zero before t = 0). With ``Akd = 0`` (Corollary 1) it is the plain ZOH
-  discretisation, exact for a measurement held over each sample.
+  ``t_j - d(t_j)`` (zero before t = 0), held over the sample: first-order in ``Tc`` for the
+  delayed term (|Akd| Tc relative), exact otherwise. With ``d(t_j) = 0`` the delayed state is the
+  current one and ``Ak + Akd`` is discretised exactly. With ``Akd = 0`` (Corollary 1) it is the
+  plain ZOH discretisation, exact for a measurement held over each sample.
 * state feedback: ``u_cmd[j] = K x[j]``;  passive: ``u_cmd[j] = 0``.
 
 ``u_cmd[j]`` is held until the next sample. Fast controller poles are handled exactly
@@ -51,6 +53,9 @@ class SampledController:
             Phi, G = zoh(c.Ak, np.hstack([c.Bk, c.Akd]), self.period)
             m = c.Bk.shape[1]
             self._Phi, self._Gy, self._Gd = Phi, G[:, :m], G[:, m:]
+            # zero delay: xk(t - 0) = xk(t), so Akd joins Ak exactly
+            Phi0, G0 = zoh(c.Ak + c.Akd, c.Bk, self.period)
+            self._Phi0, self._Gy0 = Phi0, G0
             self._Ck = c.Ck[0].copy()
             self._uses_delay = bool(np.any(c.Akd != 0))
             self.xk_hist = np.zeros((samples + 1, nk))
@@ -59,6 +64,7 @@ class SampledController:
             base = np.floor(lag + 1e-9)
             self._lag_i = base.astype(np.int64)
             self._lag_f = np.clip(lag - base, 0.0, 1.0)  # weight of the older sample
+            self._zero = d <= 1e-15
         elif self.kind == "state_feedback":
             self._K = controller.K[0].copy()
 
@@ -76,9 +82,12 @@ class SampledController:
         if self.kind == "output_feedback":
             xk = self.xk_hist[j]
             u = float(self._Ck @ xk)
-            nxt = self._Phi @ xk + self._Gy @ meas
-            if self._uses_delay:
-                nxt += self._Gd @ self._delayed(j)
+            if self._uses_delay and self._zero[j]:
+                nxt = self._Phi0 @ xk + self._Gy0 @ meas
+            else:
+                nxt = self._Phi @ xk + self._Gy @ meas
+                if self._uses_delay:
+                    nxt += self._Gd @ self._delayed(j)
             self.xk_hist[j + 1] = nxt
         elif self.kind == "state_feedback":
             u = float(self._K @ meas)
