@@ -1,0 +1,103 @@
+"""Sweeps: the cartesian product, parallel workers, resuming after an interruption, bad specs."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from testbed.errors import TestbedError
+from testbed.sweep import load_sweep, run_sweep
+
+BASE = 'duration = {duration}\nplant = "linear"\n[road]\ntype = "iso"\n[outputs]\nplots = false\n'
+
+
+def _spec(tmp_path, vary='"road.seed" = [0, 1]\n"actuator.thrust_loss" = [0.0, 0.6]\n', duration=0.5, extra=""):
+    (tmp_path / "base.toml").write_text(BASE.format(duration=duration))
+    path = tmp_path / "sweep.toml"
+    path.write_text(f'scenario = "base.toml"\nname = "s"\n{extra}[vary]\n{vary}')
+    return path
+
+
+def test_sweep_runs_every_combination_in_order(tmp_path):
+    sweep = load_sweep(_spec(tmp_path))
+    assert sweep.points == ((0, 0.0), (0, 0.6), (1, 0.0), (1, 0.6))  # first key slowest
+    result = run_sweep(sweep, tmp_path / "out", workers=2, progress=lambda label: None)
+    assert (result["ran"], result["skipped"], result["failed"]) == (4, 0, 0)
+    with open(tmp_path / "out" / "s" / "summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["road.seed"], r["actuator.thrust_loss"]) for r in rows] == [("0", "0.0"), ("0", "0.6"),
+                                                                          ("1", "0.0"), ("1", "0.6")]
+    assert {"body_acc_rms", "stroke_ratio", "limits_ok", "status"} <= set(rows[0])
+    # another road seed is another road; a thrust loss does not change a passive car
+    assert rows[0]["body_acc_rms"] != rows[2]["body_acc_rms"]
+    assert rows[0]["body_acc_rms"] == rows[1]["body_acc_rms"]
+
+
+def test_one_and_two_workers_give_the_same_summary(tmp_path):
+    sweep = load_sweep(_spec(tmp_path))
+    one = run_sweep(sweep, tmp_path / "one", workers=1, progress=lambda label: None)["rows"]
+    two = run_sweep(sweep, tmp_path / "two", workers=2, progress=lambda label: None)["rows"]
+    assert one == two
+
+
+def test_finished_runs_are_not_redone(tmp_path):
+    sweep = load_sweep(_spec(tmp_path))
+    run_sweep(sweep, tmp_path / "out", workers=2, progress=lambda label: None)
+    folder = tmp_path / "out" / "s"
+    stamps = {p.name: (p / "metrics.json").stat().st_mtime_ns for p in folder.iterdir() if p.is_dir()}
+    again = run_sweep(sweep, tmp_path / "out", workers=2, progress=lambda label: None)
+    assert (again["ran"], again["skipped"]) == (0, 4)
+    assert stamps == {p.name: (p / "metrics.json").stat().st_mtime_ns for p in folder.iterdir() if p.is_dir()}
+    # a changed grid reruns only the new points
+    sweep3 = load_sweep(_spec(tmp_path, vary='"road.seed" = [0, 1, 2]\n"actuator.thrust_loss" = [0.0, 0.6]\n'))
+    third = run_sweep(sweep3, tmp_path / "out", workers=2, progress=lambda label: None)
+    assert (third["ran"], third["skipped"]) == (2, 4)
+
+
+def test_interrupted_sweep_leaves_only_complete_runs_and_resumes(tmp_path):
+    seeds = ", ".join(str(i) for i in range(10))
+    spec = _spec(tmp_path, vary=f'"road.seed" = [{seeds}]\n', duration=6.0)
+    cmd = [sys.executable, "-m", "testbed.cli", "sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "2"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    folder = tmp_path / "out" / "s"
+    deadline = time.time() + 60
+    while time.time() < deadline and not any((p / "metrics.json").exists() for p in folder.glob("0*")):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the parent and its workers
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    names = [p.name for p in folder.iterdir()]
+    assert "summary.csv" not in names
+    assert all(not n.startswith(".") for n in names), names  # no temporary run folder left behind
+    finished = [n for n in names if (folder / n / "metrics.json").is_file()]
+    assert sorted(finished) == sorted(names)  # every run folder left is complete
+    assert 0 < len(finished) < 10, "the interruption came too late to test anything"
+    result = run_sweep(load_sweep(spec), tmp_path / "out", workers=2, progress=lambda label: None)
+    assert result["skipped"] == len(finished) and result["ran"] == 10 - len(finished)
+
+
+@pytest.mark.parametrize("text, field", [
+    ('scenario = "base.toml"\nspeed = 3\n[vary]\n"seed" = [1]\n', "speed"),
+    ('scenario = "base.toml"\n[vary]\n"actuator.lag" = [1]\n', "vary.actuator.lag"),
+    ('scenario = "base.toml"\n[vary]\n"seed" = []\n', "vary.seed"),
+    ('scenario = "base.toml"\n[vary]\n"actuator.thrust_loss" = [0.5, 1.5]\n', "vary.actuator.thrust_loss"),
+    ('scenario = "base.toml"\n', "vary"),
+])
+def test_bad_sweep_spec_names_the_field(tmp_path, text, field):
+    (tmp_path / "base.toml").write_text(BASE.format(duration=0.5))
+    (tmp_path / "bad.toml").write_text(text)
+    with pytest.raises(TestbedError) as info:
+        load_sweep(tmp_path / "bad.toml")
+    assert info.value.field == field
+
+
+def test_cli_sweep_prints_the_summary_and_exits_0(tmp_path, capsys):
+    from testbed.cli import main
+
+    assert main(["sweep", str(_spec(tmp_path)), "--out", str(tmp_path / "out"), "--workers", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "4 ran, 0 reused, 0 failed" in out and "summary.csv" in out
