@@ -1,0 +1,50 @@
+"""``testbed consistency``: the MuJoCo model against the linear twin (the consistency tests' numbers)."""
+
+from __future__ import annotations
+
+from controllers.law import load_controller
+from testbed.commands._common import add_json
+from testbed.report import emit, table
+from testbed.sim.consistency import CASES, linearisation, run_case, static_deflection
+from testbed.vehicle import load_vehicle
+
+
+def register(sub) -> None:
+    p = sub.add_parser("consistency", help="linear-vs-physics consistency: eigenvalues, static deflection, nRMS")
+    p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML (default: the shipped Shao et al. car)")
+    p.add_argument("--controller", metavar="FILE",
+                   help="controller JSON for the controlled cases (default: a Riccati LQG/LQR stand-in)")
+    p.add_argument("--no-contact", action="store_true", help="skip the contact-tyre cases (they run at dt = 1e-4)")
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> None:
+    vehicle = load_vehicle(args.vehicle)
+    given = load_controller(args.controller) if args.controller else None
+    lin = linearisation(vehicle)
+    static = static_deflection(vehicle)
+    data = {"vehicle": vehicle.name, "eigenvalue_max_rel_err": lin["max_rel_err"],
+            "static_tyre_deflection_rel_err": static["rel_err"], "nrms": {}, "speed_dev": {}, "controllers": {}}
+    for case in CASES:
+        tyres = ("force",) if (case.road != "bump" or args.no_contact) else ("force", "contact")
+        for tyre in tyres:
+            ctrl = given if (given is not None and case.controller != "passive") else None
+            r = run_case(vehicle, case, tyre, controller=ctrl)
+            for sig, value in r["nrms"].items():
+                data["nrms"][f"{case.name}.{tyre}.{sig}"] = value
+            data["speed_dev"][f"{case.name}.{tyre}"] = r["speed_dev"]
+            data["controllers"][case.name] = r["controller"]
+    emit(data, args.json, _render)
+
+
+def _render(d: dict) -> str:
+    rows = []
+    for key, value in d["nrms"].items():
+        case, tyre, sig = key.split(".")
+        rows.append([case, tyre, sig, value * 100])
+    head = (f"eigenvalues max rel err {d['eigenvalue_max_rel_err']:.2e}; static tyre deflection rel err "
+            f"{d['static_tyre_deflection_rel_err']:.2e}; forward speed max rel dev "
+            f"{max(d['speed_dev'].values()):.2e}")
+    return head + "\n\n" + table(rows, ["case", "tyre", "signal", "nRMS %"],
+                                 title="physics vs linear twin (one-sided tyre), nRMS = RMS(diff)/RMS(linear)")
