@@ -52,7 +52,7 @@ from testbed.road import RoadProfile
 from testbed.sim.actuator import ActuatorSpec, build_chain
 from testbed.sim.linear_twin import LinearTwin
 from testbed.sim.loop import run
-from testbed.sim.physics import PhysicsOptions, PhysicsPlant, wheel_envelope
+from testbed.sim.physics import PhysicsOptions, PhysicsPlant, captured_warnings, wheel_envelope
 from testbed.sim.sampled_controller import SampledController
 from testbed.vehicle import Vehicle
 
@@ -145,7 +145,11 @@ def simulate(
         model = LinearTwin(vehicle, lin, dt, xg, distance, speed, one_sided=one_sided_tyre)
     else:
         model = _physics_plant(vehicle, road, opts, dva, lin.states, distance, speed, start)
-    u_cmd, u_applied = run(model, sampled, chain, sample_every, sensor, noise)
+    if plant == "physics":
+        with captured_warnings():
+            u_cmd, u_applied = run(model, sampled, chain, sample_every, sensor, noise)
+    else:
+        u_cmd, u_applied = run(model, sampled, chain, sample_every, sensor, noise)
     out = {"t": t[:-1].copy(), **model.series(), "u_cmd": u_cmd, "u_applied": u_applied}
     return out
 

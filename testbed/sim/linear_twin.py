@@ -89,7 +89,7 @@ class LinearTwin:
         if not np.all(np.isfinite(nxt)) or np.max(np.abs(nxt)) > DIVERGED_M:
             bad = int(np.argmax(~np.isfinite(nxt) | (np.abs(nxt) > DIVERGED_M)))
             raise TestbedError(f"the linear simulation diverged at t = {(k + 1) * self.dt:.6g} s: "
-                               f"{self.states[bad]} = {nxt[bad]!r}", "simulation")
+                               f"{self.states[bad]} = {float(nxt[bad]):.6g}", "simulation")
         self.x = nxt
 
     def _split(self, x: np.ndarray, inp: np.ndarray) -> np.ndarray:

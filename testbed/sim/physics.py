@@ -31,6 +31,7 @@ wheel with -u), deflections from joint positions minus the static equilibrium.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 
@@ -48,6 +49,20 @@ MAX_DT = {"force": 2e-3, "contact": 1e-4}
 #: bump's height error is 2.5e-5 m, 0.025 % of its height; 10 cm costs ~1 %).
 MAX_SPACING = {"force": 0.02, "contact": 0.02}
 DIVERGED_M = 1e3  # m; a deflection this large is a diverged run, not a car
+_BAD = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADCTRL")
+_WARNINGS: list[str] = []
+
+
+@contextlib.contextmanager
+def captured_warnings():
+    """Collect MuJoCo's warning texts (instead of MUJOCO_LOG.TXT in the working folder)."""
+    previous = mujoco.get_mju_user_warning()
+    _WARNINGS.clear()
+    mujoco.set_mju_user_warning(lambda msg: _WARNINGS.append(str(msg).strip()))
+    try:
+        yield _WARNINGS
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,8 +225,7 @@ class PhysicsPlant:
 
     def _check(self, k: int) -> None:
         d = self.data
-        bad = d.warning[self._warn.mjWARN_BADQACC].number + d.warning[self._warn.mjWARN_BADQPOS].number \
-            + d.warning[self._warn.mjWARN_BADQVEL].number
+        bad = sum(d.warning[getattr(self._warn, w)].number for w in _BAD)
         lo = max(0, (k // 256) * 256)
         chunk = self.log[lo:k + 1]
         if bad or not np.all(np.isfinite(chunk)) or np.any(np.abs(chunk[:, self._sens["susp"]]) > DIVERGED_M) \
@@ -226,9 +240,9 @@ class PhysicsPlant:
                 value = self.log[row, self._sens[key]]
                 if not np.isfinite(value) or (key in ("susp", "wheel_z") and abs(value) > DIVERGED_M):
                     raise TestbedError(f"the physics simulation diverged at t = {row * self.dt:.6g} s: "
-                                       f"{label} = {value!r}", "simulation")
-        what = "MuJoCo warned of a bad acceleration/position/velocity (it resets the state)" if warned \
-            else "non-finite sensor values"
+                                       f"{label} = {float(value):.6g}", "simulation")
+        what = ("MuJoCo warned: " + (_WARNINGS[-1] if _WARNINGS else "bad acceleration, position, velocity or "
+                                     "control (it resets the state)")) if warned else "non-finite sensor values"
         raise TestbedError(f"the physics simulation diverged between t = {lo * self.dt:.6g} s and "
                            f"{(k + 1) * self.dt:.6g} s: {what}", "simulation")
 
