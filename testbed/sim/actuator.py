@@ -107,11 +107,19 @@ class ActuatorChain:
     delay: np.ndarray
     umax: float
 
+    def __post_init__(self):
+        # plain lists: indexing them per step is several times cheaper than numpy scalars
+        object.__setattr__(self, "_src", self.source.tolist())
+        object.__setattr__(self, "_gain", self.gain.tolist())
+
     def apply(self, u_cmd_samples: np.ndarray, k: int) -> float:
         """``u_applied`` at step k from the controller commands issued so far."""
-        j = self.source[k]
-        u = 0.0 if j < 0 else self.gain[k] * u_cmd_samples[j]
-        return min(max(u, -self.umax), self.umax)
+        j = self._src[k]
+        if j < 0:
+            return 0.0
+        u = self._gain[k] * float(u_cmd_samples[j])
+        umax = self.umax
+        return umax if u > umax else (-umax if u < -umax else u)
 
 
 def build_chain(spec: ActuatorSpec, dt: float, steps: int, sample_every: int, umax_default: float) -> ActuatorChain:

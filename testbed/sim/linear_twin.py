@@ -77,6 +77,12 @@ class LinearTwin:
     def state(self, k: int) -> np.ndarray:
         return self.x.copy()
 
+    def bind_sensor(self, sensor: np.ndarray) -> None:
+        self._sensor = sensor
+
+    def measure(self, k: int) -> np.ndarray:
+        return self._sensor @ self.x
+
     def step(self, k: int, u: float) -> None:
         x = self.x
         self.x_log[k] = x

@@ -6,8 +6,7 @@ drives either the same way, so consistency is a comparison of two runs of one sc
 
     for k in range(steps):
         if k % sample_every == 0:                        # controller sample
-            x = plant.state(k)                           # deviation state at t_k
-            u_cmd = sampled.update(sensors(x) + noise_j)
+            u_cmd = sampled.update(plant.measure(k) + noise_j)   # sensor @ state at t_k
         u = chain.apply(sampled.u_cmd, k)                # delay, fault, saturation
         plant.step(k, u)                                 # [t_k, t_k+1) with u held
 """
@@ -36,6 +35,12 @@ class SteppedPlant(Protocol):
     def state(self, k: int) -> np.ndarray:
         """Deviation state at t_k (before step k), shape (n,), quarter_car order."""
 
+    def bind_sensor(self, sensor: np.ndarray) -> None:
+        """Fix the measurement matrix (m, n) that :meth:`measure` applies to the state."""
+
+    def measure(self, k: int) -> np.ndarray:
+        """``sensor @ state(k)``, shape (m,) (a plant may compute it without the full state)."""
+
     def step(self, k: int, u: float) -> None:
         """Advance [t_k, t_k+1) with actuator force ``u`` (N) held; record the outputs at t_k."""
 
@@ -55,11 +60,12 @@ def run(plant: SteppedPlant, sampled: SampledController, chain: ActuatorChain, s
     u_applied = np.empty(steps)
     passive = sampled.kind == "passive"
     u_hist = sampled.u_cmd
-    state, step, update, apply = plant.state, plant.step, sampled.update, chain.apply
+    plant.bind_sensor(np.asarray(sensor, dtype=float))
+    measure, step, update, apply = plant.measure, plant.step, sampled.update, chain.apply
     j = 0
     for k in range(steps):
         if not passive and k % sample_every == 0:
-            meas = sensor @ state(k)
+            meas = measure(k)
             if noise is not None:
                 meas = meas + noise[j]
             update(meas)

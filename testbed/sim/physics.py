@@ -207,6 +207,19 @@ class PhysicsPlant:
         x[self._it] -= self._h[k]
         return x
 
+    def bind_sensor(self, sensor: np.ndarray) -> None:
+        # sensor @ (Sq qpos + Sv qvel - base - h_k e_t), pre-composed; skip qvel if unused
+        self._Mq = sensor @ self._Sq
+        Mv = sensor @ self._Sv
+        self._Mv = Mv if np.any(Mv) else None
+        self._moff = sensor @ self._base + np.outer(self._h, sensor[:, self._it])
+
+    def measure(self, k: int) -> np.ndarray:
+        d = self.data
+        if self._Mv is None:
+            return self._Mq @ d.qpos - self._moff[k]
+        return self._Mq @ d.qpos + self._Mv @ d.qvel - self._moff[k]
+
     def step(self, k: int, u: float) -> None:
         """Advance [t_k, t_k+1) with the actuator force ``u`` held; log the sensors at t_k."""
         m, d = self.model, self.data

@@ -58,6 +58,11 @@ class SampledController:
             self._Phi0, self._Gy0 = Phi0, G0
             self._Ck = c.Ck[0].copy()
             self._uses_delay = bool(np.any(c.Akd != 0))
+            # One matvec per sample: [xk; y] -> [xk_next; Ck xk_next] (delay-free path).
+            self._M = np.vstack([np.hstack([Phi, G[:, :m]]), self._Ck @ np.hstack([Phi, G[:, :m]])])
+            self._buf = np.zeros(nk + m)
+            self._nk = nk
+            self._u_next = 0.0
             self.xk_hist = np.zeros((samples + 1, nk))
             d = np.zeros(samples) if delays is None else np.asarray(delays, dtype=float)
             lag = d / self.period  # delay in samples, possibly fractional
@@ -79,7 +84,14 @@ class SampledController:
         """
         j = self.j
         self.j = j + 1
-        if self.kind == "output_feedback":
+        if self.kind == "output_feedback" and not self._uses_delay:
+            buf, nk = self._buf, self._nk
+            u = self._u_next
+            buf[nk:] = meas
+            res = self._M @ buf
+            buf[:nk] = res[:nk]
+            self._u_next = float(res[nk])
+        elif self.kind == "output_feedback":
             xk = self.xk_hist[j]
             u = float(self._Ck @ xk)
             if self._uses_delay and self._zero[j]:
