@@ -3,6 +3,7 @@ vehicle file it writes, its history files, the process pool, and its error exits
 
 import csv
 import json
+import os
 
 import numpy as np
 import pytest
@@ -117,6 +118,9 @@ def test_command_writes_a_vehicle_every_command_accepts_and_its_history(tmp_path
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert _rrd_scalars(rrd, "/fitness/best") == [h["best"] for h in data["history"]]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["best.toml", "h.csv", "h.json", "h.png", "h.rrd"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask  # the usual permissions, not mkstemp's 0600
 
 
 def _rrd_scalars(path, entity):

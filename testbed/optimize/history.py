@@ -49,6 +49,9 @@ def _atomic(path: Path, mode: str = "w"):
         raise TestbedError(f"cannot write {path}: folder {path.parent} does not exist", "output")
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
     try:
         yield Path(tmp)
         os.replace(tmp, path)
