@@ -96,7 +96,7 @@ def check_bounds(bounds: Mapping[str, tuple[float, float]]) -> dict[str, tuple[f
 
 
 def _rms_of(plant, x: np.ndarray) -> dict[str, float]:
-    """RMS of the TERMS signals over the passive trajectory ``x`` (shape (N, n))."""
+    """RMS of the TERMS signals over the passive trajectory ``x`` (shape (N, n); u = 0, so no Du term)."""
     return {k: float(np.sqrt(np.mean((x @ plant.signal(k).C) ** 2))) for k in TERMS}
 
 
@@ -106,12 +106,11 @@ class LyapunovRMS:
 
     road: ISORoad
     speed: float
+    block = 8  # cars per task when a process pool evaluates the swarm
 
     def __post_init__(self):
         if not isinstance(self.road, ISORoad):
             raise TestbedError("the lyapunov fitness needs an ISO road (iso-a .. iso-h)", "road")
-
-    block = 8  # cars per task when a process pool evaluates the swarm
 
     def __call__(self, vehicle: Vehicle) -> dict[str, float]:
         plant = quarter_car(vehicle)
