@@ -54,12 +54,18 @@ def main() -> None:
         for _ in range(steps):
             mujoco.mj_step(m, d)
 
-    t_bare = _best(bare)
-    t_loop = _best(lambda: simulate(v, road, speed, T, controller=ctrl, actuator=act))
-    t_lin = _best(lambda: simulate(v, road, speed, T, controller=ctrl, actuator=act, plant="linear"))
+    # interleaved rounds, best of each: the machine is shared, so side by side in time too
+    runs = {"bare": bare,
+            "loop": lambda: simulate(v, road, speed, T, controller=ctrl, actuator=act),
+            "lin": lambda: simulate(v, road, speed, T, controller=ctrl, actuator=act, plant="linear")}
+    best = {k: float("inf") for k in runs}
+    for _ in range(5):
+        for k, f in runs.items():
+            best[k] = min(best[k], _best(f, repeat=1))
+    t_bare, t_loop, t_lin = best["bare"], best["loop"], best["lin"]
     rows = [("bare mj_step (RK4, same model)", t_bare), ("full closed loop, MuJoCo", t_loop),
             ("full closed loop, linear twin", t_lin)]
-    print(f"{T:g} s simulated, {steps} steps of {dt:g} s (best of 3; 2 shared cores, other jobs running)")
+    print(f"{T:g} s simulated, {steps} steps of {dt:g} s (best of 5 interleaved rounds; 2 shared cores, other jobs running)")
     print(f"{'run':34s} {'wall s':>8s} {'x real time':>12s} {'us/step':>8s} {'/ bare':>7s}")
     for name, t in rows:
         print(f"{name:34s} {t:8.3f} {T / t:12.1f} {t / steps * 1e6:8.2f} {t / t_bare:7.2f}")
@@ -80,7 +86,7 @@ def main() -> None:
     for name, t in parts.items():
         print(f"  {name:36s} {t * 1e6:6.2f}")
     rest = t_loop / steps - sum(parts.values())
-    print(f"  {'rest (Python loop, chain, setup)':36s} {rest * 1e6:6.2f}")
+    print(f"  {'rest (Python loop, chain, setup)':36s} {rest * 1e6:6.2f}   (pieces timed alone: noisy under load)")
 
 
 if __name__ == "__main__":

@@ -154,6 +154,8 @@ def build_xml(vehicle: Vehicle, hfield: HField, dva: bool = True, options=None, 
         wheel_mass=repr(v.mu - patch_mass), ks=repr(v.ks), cs=repr(v.cs), susp_range=susp_range,
         motor_joint=motor_joint, md=repr(v.md), ms=repr(v.ms), contact_patch=patch,
         tyre_actuator=tyre_actuator, extra_sensors="\n    ".join(extra),
+        flag_contact="enable" if contact else "disable",
+        flag_constraint="enable" if (contact or o.bump_stops) else "disable",
     )
     template = resources.files("mjcf").joinpath("quarter_car.xml").read_text()
     return string.Template(template).substitute(values)

@@ -20,7 +20,11 @@
 -->
 <mujoco model="quarter_car_$variant">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="$dt" integrator="$integrator" gravity="0 0 -$g"/>
+  <option timestep="$dt" integrator="$integrator" gravity="0 0 -$g">
+    <!-- force tyre: nothing collides, so collision detection is off (about 3 us of 12 per step);
+         the constraint solver runs only for the contact tyre or the bump stops -->
+    <flag contact="$flag_contact" constraint="$flag_constraint"/>
+  </option>
   <size memory="$memory"/>
   <visual><global offwidth="1280" offheight="720"/></visual>
   <default>

@@ -81,7 +81,7 @@ class LinearTwin:
         self._sensor = sensor
 
     def measure(self, k: int) -> np.ndarray:
-        return self._sensor @ self.x
+        return self._sensor.dot(self.x)
 
     def step(self, k: int, u: float) -> None:
         x = self.x
@@ -89,7 +89,7 @@ class LinearTwin:
         self.u_log[k] = u
         inp = np.array([self._w[k], u, 1.0])
         Ad, Bd = self._disc[self.mode]
-        nxt = Ad @ x + Bd @ inp
+        nxt = Ad.dot(x) + Bd.dot(inp)
         if self.one_sided and (nxt[self._it] > self._lift) != (self.mode == 1):
             nxt = self._split(x, inp)
         if not np.all(np.isfinite(nxt)) or np.max(np.abs(nxt)) > DIVERGED_M:

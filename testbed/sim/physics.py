@@ -199,6 +199,9 @@ class PhysicsPlant:
         self._vx = int(m.joint("carriage_x").dofadr[0])
         self._tyre_ctrl = int(m.actuator("tyre").id) if not self.contact else -1
         mujoco.mj_forward(m, d)
+        # cached views (each MjData attribute access builds a new array object) and plain lists
+        self._qpos, self._qvel, self._ctrl, self._act, self._sd = d.qpos, d.qvel, d.ctrl, d.act, d.sensordata
+        self._rate_l, self._h_l, self._x_l = self._rate.tolist(), self._h.tolist(), list(self._x)
 
     def state(self, k: int) -> np.ndarray:
         """Deviation state at t_k from qpos/qvel (the state before step k)."""
@@ -215,23 +218,22 @@ class PhysicsPlant:
         self._moff = sensor @ self._base + np.outer(self._h, sensor[:, self._it])
 
     def measure(self, k: int) -> np.ndarray:
-        d = self.data
         if self._Mv is None:
-            return self._Mq @ d.qpos - self._moff[k]
-        return self._Mq @ d.qpos + self._Mv @ d.qvel - self._moff[k]
+            return self._Mq.dot(self._qpos) - self._moff[k]
+        return self._Mq.dot(self._qpos) + self._Mv.dot(self._qvel) - self._moff[k]
 
     def step(self, k: int, u: float) -> None:
         """Advance [t_k, t_k+1) with the actuator force ``u`` held; log the sensors at t_k."""
-        m, d = self.model, self.data
-        d.ctrl[0] = u
+        ctrl = self._ctrl
+        ctrl[0] = u
         if self.contact:
-            d.qpos[self._qx] = self._x[k]
-            d.qvel[self._vx] = self._speed
+            self._qpos[self._qx] = self._x_l[k]
+            self._qvel[self._vx] = self._speed
         else:
-            d.ctrl[self._tyre_ctrl] = self._rate[k]
-            d.act[0] = self._h[k]
-        mujoco.mj_step(m, d)
-        self.log[k] = d.sensordata
+            ctrl[self._tyre_ctrl] = self._rate_l[k]
+            self._act[0] = self._h_l[k]
+        mujoco.mj_step(self.model, self.data)
+        self.log[k] = self._sd
         self.u_log[k] = u
         if k & 255 == 255 or k == self.steps - 1:
             self._check(k)

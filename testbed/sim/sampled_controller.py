@@ -61,8 +61,11 @@ class SampledController:
             # One matvec per sample: [xk; y] -> [xk_next; Ck xk_next] (delay-free path).
             self._M = np.vstack([np.hstack([Phi, G[:, :m]]), self._Ck @ np.hstack([Phi, G[:, :m]])])
             self._buf = np.zeros(nk + m)
+            self._buf_x, self._buf_y = self._buf[:nk], self._buf[nk:]
             self._nk = nk
             self._u_next = 0.0
+            if not self._uses_delay:
+                self.update = self._update_delay_free  # the hot path: one matvec, no allocation
             self.xk_hist = np.zeros((samples + 1, nk))
             d = np.zeros(samples) if delays is None else np.asarray(delays, dtype=float)
             lag = d / self.period  # delay in samples, possibly fractional
@@ -84,14 +87,7 @@ class SampledController:
         """
         j = self.j
         self.j = j + 1
-        if self.kind == "output_feedback" and not self._uses_delay:
-            buf, nk = self._buf, self._nk
-            u = self._u_next
-            buf[nk:] = meas
-            res = self._M @ buf
-            buf[:nk] = res[:nk]
-            self._u_next = float(res[nk])
-        elif self.kind == "output_feedback":
+        if self.kind == "output_feedback":
             xk = self.xk_hist[j]
             u = float(self._Ck @ xk)
             if self._uses_delay and self._zero[j]:
@@ -105,6 +101,18 @@ class SampledController:
             u = float(self._K @ meas)
         else:
             u = 0.0
+        self.u_cmd[j] = u
+        return u
+
+    def _update_delay_free(self, meas: np.ndarray) -> float:
+        """:meth:`update` for output feedback with Akd = 0: [xk; y] -> [xk_next; Ck xk_next]."""
+        j = self.j
+        self.j = j + 1
+        u = self._u_next
+        self._buf_y[:] = meas
+        res = self._M.dot(self._buf)  # ndarray.dot: about 0.5 us less than @ for these sizes
+        self._buf_x[:] = res[: self._nk]
+        self._u_next = res.item(self._nk)
         self.u_cmd[j] = u
         return u
 
