@@ -90,7 +90,7 @@ def time_responses(path: str | Path, runs: Mapping[str, Mapping[str, np.ndarray]
         ax.set_xlabel("time (s)")
     axes.flat[0].legend(fontsize=8)
     if "u_applied" in next(iter(runs.values()), {}):
-        axes.flat[5].legend(fontsize=7)
+        axes.flat[5].legend(fontsize=6, ncol=2, loc="upper right")
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     out = _save(fig, path)

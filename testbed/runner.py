@@ -109,7 +109,8 @@ def design_options(sc: Scenario) -> dict[str, Any]:
     return {"method": sc["controller.design"], "lambda_range": [sc["controller.lambda_min"],
                                                                  sc["controller.lambda_max"]],
             "delay": sc["controller.delay"], "mu": sc["controller.mu"],
-            "constraints": sc["controller.constraints"], "options": dict(sc["controller.options"] or {})}
+            "constraints": sc["controller.constraints"], "rate_hz": sc["controller.rate_hz"],
+            "options": dict(sc["controller.options"] or {})}
 
 
 def cached_design(plant: LinearPlant, vehicle: Vehicle, options: dict[str, Any], dva: bool, measured: str,
@@ -131,17 +132,18 @@ def cached_design(plant: LinearPlant, vehicle: Vehicle, options: dict[str, Any],
             return ctrl
         except TestbedError:
             path.unlink(missing_ok=True)  # a stale or damaged cache entry: design again
-    import controllers
+    # import the function from its module: `controllers.design` is shadowed by the submodule
+    # of that name once anything has imported it
+    from controllers.design import design
 
     if log:
         log(f"synthesising {options['method']} (lambda in {options['lambda_range']}, delay "
             f"{options['delay']} s); cached in {path.parent}")
-    kwargs = dict(lambda_range=tuple(options["lambda_range"]), **options["options"])
-    if options["method"] == "thm1" or options["delay"] > 0:
+    kwargs = {"rate_hz": options["rate_hz"], **options["options"]}
+    if options["method"] == "thm1":
         kwargs |= {"delay": options["delay"], "mu": options["mu"]}
-    if not options["constraints"]:
-        kwargs["constraints"] = False
-    result = controllers.design(plant, options["method"], **kwargs)
+    result = design(plant, options["method"], lambda_range=tuple(options["lambda_range"]),
+                                constraints=options["constraints"], **kwargs)
     ctrl = result.controller
     cert = ctrl.certificate or getattr(result, "certificate", None)
     if isinstance(cert, dict) and cert.get("passed") is False:
@@ -161,9 +163,9 @@ def controller_of(sc: Scenario, vehicle: Vehicle, plant: LinearPlant, log=None) 
     if kind == "file":
         ctrl = load_controller(sc.path("controller.file"))
     elif kind == "reference":
-        import controllers
+        from controllers.reference import reference_gain
 
-        ctrl = controllers.reference_gain(sc["controller.gain"], plant)
+        ctrl = reference_gain(sc["controller.gain"], plant)
     else:
         ctrl = cached_design(plant, vehicle, design_options(sc), sc["vehicle.dva"], sc["vehicle.measured"], log)
     ctrl.check_plant(plant.states)
@@ -175,10 +177,16 @@ def controller_of(sc: Scenario, vehicle: Vehicle, plant: LinearPlant, log=None) 
 
 
 def certificate_summary(ctrl: Controller) -> dict[str, Any]:
-    """The scalar entries of a controller's certificate (nested tables are left out)."""
+    """The scalar entries of a controller's certificate and of each of its checks (lists left out)."""
+    def scalars(d):
+        return {k: v for k, v in d.items() if isinstance(v, (bool, int, float, str)) or v is None}
+
     cert = ctrl.certificate or {}
-    flat = {k: v for k, v in cert.items() if isinstance(v, (bool, int, float, str)) or v is None}
-    return {"present": bool(cert), **flat}
+    out = {"present": bool(cert), **scalars(cert)}
+    checks = cert.get("checks")
+    if isinstance(checks, dict):
+        out["checks"] = {name: scalars(c) for name, c in checks.items() if isinstance(c, dict)}
+    return out
 
 
 # --- simulation --------------------------------------------------------------------

@@ -266,6 +266,12 @@ def _check_consistency(src: _Source, v: dict, given: set) -> None:
             raise src.error(f"controller.{key} is only used with controller.type = "
                             f"{next(t for t, k in needs.items() if k == key)!r}, but type is {c['type']!r}",
                             "controller", key)
+    if c["type"] == "design" and c["design"] == "thm1" and not c["delay"] > 0:
+        raise src.error("controller.design = 'thm1' needs controller.delay > 0 (the delay bound designed for)",
+                        "controller", "delay")
+    if c["type"] == "design" and c["design"] != "thm1" and (c["delay"] > 0 or c["mu"] > 0):
+        raise src.error(f"controller.delay and controller.mu apply to design 'thm1' only, not {c['design']!r}",
+                        "controller", "delay" if c["delay"] > 0 else "mu")
     if c["lambda_min"] > c["lambda_max"]:
         raise src.error(f"controller.lambda_min ({c['lambda_min']}) must not exceed controller.lambda_max "
                         f"({c['lambda_max']})", "controller", "lambda_min")

@@ -148,9 +148,9 @@ def _overlay(path, f, f_meas, curves, title):
 
     plt = _pyplot()
     quantities = list(SIGNALS)
-    fig, axes = plt.subplots(1, len(quantities), figsize=(5 * len(quantities), 4.2), squeeze=False)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
     labels = [k[: -len(" (linear)")] for k in curves if k.endswith(" (linear)")]
-    for ax, q in zip(axes[0], quantities):
+    for ax, q in zip(axes.flat, quantities):
         for i, label in enumerate(labels):
             color = f"C{i}"
             lin = curves[f"{label} (linear)"]
