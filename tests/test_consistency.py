@@ -4,11 +4,24 @@ nRMS = RMS(physics - linear) / RMS(linear), as a fraction; the linear twin clips
 force at zero (the bump lifts the wheel off, DESIGN.md section 2).
 """
 
+import warnings
+
 import pytest
 
+from testbed.plant import quarter_car
 from testbed.sim.consistency import CASES, linearisation, run_case, static_deflection
 
 CASE = {c.name: c for c in CASES}
+
+
+@pytest.fixture(scope="module")
+def cor1(vehicle):
+    """The synthesised Corollary 1 controller (controllers.design) for lambda in [0.4, 1]."""
+    from controllers.design import design
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # cvxpy's "may be inaccurate"; the certificate checks it
+        return design(quarter_car(vehicle), "cor1", lambda_range=(0.4, 1.0)).controller
 
 
 @pytest.mark.parametrize("dva", [True, False], ids=["dva", "iwm"])
@@ -24,9 +37,9 @@ def test_static_tyre_deflection_is_load_over_kt_within_point01_percent(vehicle):
     assert r["rel_err"] < 1e-4
 
 
-@pytest.mark.parametrize("name", ["bump_passive", "bump_lqg", "bump_lqr"])
+@pytest.mark.parametrize("name", ["bump_passive", "bump_output_feedback", "bump_state_feedback"])
 def test_bump_force_tyre_nrms_below_point05_percent(vehicle, name):
-    # 0.05 % (issue 4); measured 1e-7 .. 5.4e-6: RK4 at 1 ms against the exact matrix exponential
+    # 0.05 % (issue 4); measured 1e-7 .. 5.4e-6 (Riccati LQG / LQR): RK4 at 1 ms vs the exact matrix exponential
     r = run_case(vehicle, CASE[name], "force")
     assert max(r["nrms"].values()) <= 5e-4, r["nrms"]
     assert r["speed_dev"] <= 1e-4  # forward speed constant within 0.01 %
@@ -38,7 +51,7 @@ def test_bump_lifts_the_wheel_off_so_the_one_sided_tyre_matters(vehicle):
     assert r["lift_off_fraction"] > 0.01
 
 
-@pytest.mark.parametrize("name", ["bump_passive", "bump_lqg"])
+@pytest.mark.parametrize("name", ["bump_passive", "bump_output_feedback"])
 def test_bump_contact_tyre_nrms_below_1_percent(vehicle, name):
     # 1 % (issue 4); measured 0.2 .. 0.53 % at dt = 1e-4 (patch inertia and soft contact at touch-down)
     r = run_case(vehicle, CASE[name], "contact")
@@ -51,3 +64,19 @@ def test_iso_b_with_fault_and_delay_nrms_below_point1_percent(vehicle):
     r = run_case(vehicle, CASE["iso_b_40kmh_fault04_delay5ms"], "force")
     assert max(r["nrms"].values()) <= 1e-3, r["nrms"]
     assert r["speed_dev"] <= 1e-4
+
+
+def test_bump_with_synthesised_cor1_controller_force_and_contact_tyre(vehicle, cor1):
+    # 0.05 % force tyre, 1 % contact tyre (issue 4); measured 5.1e-5 and 8.2e-3 (tyre load at touch-down)
+    force = run_case(vehicle, CASE["bump_output_feedback"], "force", controller=cor1)
+    assert force["controller"] == cor1.name and force["peak_u"] > 0
+    assert max(force["nrms"].values()) <= 5e-4, force["nrms"]
+    contact = run_case(vehicle, CASE["bump_output_feedback"], "contact", controller=cor1)
+    assert max(contact["nrms"].values()) <= 1e-2, contact["nrms"]
+
+
+def test_iso_b_with_synthesised_controller_fault_and_delay_below_point1_percent(vehicle, cor1):
+    # 0.1 % (issue 4): class B, 40 km/h, 20 s, lambda = 0.4, 5 ms delay, cor1 design; measured 4.3e-7
+    r = run_case(vehicle, CASE["iso_b_40kmh_fault04_delay5ms"], "force", controller=cor1)
+    assert r["controller"] == cor1.name
+    assert max(r["nrms"].values()) <= 1e-3, r["nrms"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from controllers.law import load_controller
 from testbed.commands._common import add_json
+from testbed.plant import quarter_car
 from testbed.report import emit, table
 from testbed.sim.consistency import CASES, linearisation, run_case, static_deflection
 from testbed.vehicle import load_vehicle
@@ -12,8 +13,10 @@ from testbed.vehicle import load_vehicle
 def register(sub) -> None:
     p = sub.add_parser("consistency", help="linear-vs-physics consistency: eigenvalues, static deflection, nRMS")
     p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML (default: the shipped Shao et al. car)")
-    p.add_argument("--controller", metavar="FILE",
-                   help="controller JSON for the controlled cases (default: a Riccati LQG/LQR stand-in)")
+    p.add_argument("--controller", default="cor1", metavar="cor1|thm1|riccati|FILE",
+                   help="output-feedback controller of the controlled cases: cor1 (default: designed now by "
+                        "controllers.design for lambda in [0.4, 1]), thm1 (the same with a 5 ms delay bound), "
+                        "riccati (an LQG stand-in, fast) or a controller JSON file")
     p.add_argument("--no-contact", action="store_true", help="skip the contact-tyre cases (they run at dt = 1e-4)")
     add_json(p)
     p.set_defaults(func=run)
@@ -21,7 +24,7 @@ def register(sub) -> None:
 
 def run(args) -> None:
     vehicle = load_vehicle(args.vehicle)
-    given = load_controller(args.controller) if args.controller else None
+    given = _controller(args.controller, vehicle)
     lin = linearisation(vehicle)
     static = static_deflection(vehicle)
     data = {"vehicle": vehicle.name, "eigenvalue_max_rel_err": lin["max_rel_err"],
@@ -29,13 +32,23 @@ def run(args) -> None:
     for case in CASES:
         tyres = ("force",) if (case.road != "bump" or args.no_contact) else ("force", "contact")
         for tyre in tyres:
-            ctrl = given if (given is not None and case.controller != "passive") else None
-            r = run_case(vehicle, case, tyre, controller=ctrl)
+            r = run_case(vehicle, case, tyre, controller=given)
             for sig, value in r["nrms"].items():
                 data["nrms"][f"{case.name}.{tyre}.{sig}"] = value
             data["speed_dev"][f"{case.name}.{tyre}"] = r["speed_dev"]
             data["controllers"][case.name] = r["controller"]
     emit(data, args.json, _render)
+
+
+def _controller(choice: str, vehicle):
+    if choice == "riccati":
+        return None  # run_case's Riccati stand-in
+    if choice in ("cor1", "thm1"):
+        from controllers.design import design
+
+        delay = 5e-3 if choice == "thm1" else 0.0
+        return design(quarter_car(vehicle), choice, lambda_range=(0.4, 1.0), delay=delay).controller
+    return load_controller(choice)
 
 
 def _render(d: dict) -> str:

@@ -139,28 +139,32 @@ class Case:
     road: str  # "bump" or "iso-b"
     speed: float
     duration: float
-    controller: str  # "passive", "lqg", "lqr" or "given"
+    controller: str  # a controllers.law kind: "passive", "output_feedback" or "state_feedback"
     actuator: ActuatorSpec = ActuatorSpec()
 
 
 CASES = (
     Case("bump_passive", "bump", 25 / 3.6, 3.0, "passive"),
-    Case("bump_lqg", "bump", 25 / 3.6, 3.0, "lqg"),
-    Case("bump_lqr", "bump", 25 / 3.6, 3.0, "lqr"),
-    Case("iso_b_40kmh_fault04_delay5ms", "iso-b", 40 / 3.6, 20.0, "lqg", ActuatorSpec(delay=5e-3, fault=0.4)),
+    Case("bump_output_feedback", "bump", 25 / 3.6, 3.0, "output_feedback"),
+    Case("bump_state_feedback", "bump", 25 / 3.6, 3.0, "state_feedback"),
+    Case("iso_b_40kmh_fault04_delay5ms", "iso-b", 40 / 3.6, 20.0, "output_feedback",
+         ActuatorSpec(delay=5e-3, fault=0.4)),
 )
 
 
 def run_case(vehicle: Vehicle, case: Case, tyre: str = "force", dva: bool = True,
              controller: Controller | None = None, seed: int = 1) -> dict:
-    """Run ``case`` on the physics model (``tyre``) and the linear twin; nRMS per signal."""
+    """Run ``case`` on the physics model (``tyre``) and the linear twin; nRMS per signal.
+
+    ``controller`` is used when its kind is the case's; otherwise :func:`riccati_controller`.
+    """
     plant = quarter_car(vehicle, dva)
     if case.controller == "passive":
         ctrl = passive(plant.states)
-    elif controller is not None:
+    elif controller is not None and controller.kind == case.controller:
         ctrl = controller
     else:
-        ctrl = riccati_controller(plant, "state_feedback" if case.controller == "lqr" else "output_feedback")
+        ctrl = riccati_controller(plant, case.controller)
     if case.road == "bump":
         road = Bump(start=1.0).profile(case.speed * case.duration + 3.0)
     else:
