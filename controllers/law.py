@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from testbed.atomic import write_text
 from testbed.errors import TestbedError
 from testbed.report import to_jsonable
 
@@ -126,16 +125,7 @@ class Controller:
 
     def save(self, path: str | Path) -> None:
         """Write the JSON file atomically (a temporary file renamed into place)."""
-        path = Path(path)
-        text = json.dumps(self.to_dict(), indent=2)
-        fd, tmp = tempfile.mkstemp(dir=path.parent if path.parent.exists() else None, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(text + "\n")
-            os.replace(tmp, path)
-        except OSError as exc:
-            Path(tmp).unlink(missing_ok=True)
-            raise TestbedError(f"cannot write controller file {path}: {exc.strerror}", "out") from exc
+        write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
 
 
 def _shape(key: str, value, shape: tuple[int, int]) -> None:

@@ -12,16 +12,14 @@ on the sequence timeline ``iteration``, sent with ``send_columns``.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from testbed.atomic import atomic_path, write_text
 from testbed.errors import TestbedError
 from testbed.optimize.pso import PSOResult
 from testbed.recording import APP_ID
@@ -39,31 +37,6 @@ def rows(result: PSOResult, names: tuple[str, ...], swarm: int) -> list[dict]:
         row |= {n: float(result.gbest[k, i]) for i, n in enumerate(names)}
         out.append(row)
     return out
-
-
-@contextlib.contextmanager
-def _atomic(path: Path, mode: str = "w"):
-    """Yield a temporary path next to ``path``; rename it into place on success."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise TestbedError(f"cannot write {path}: folder {path.parent} does not exist", "output")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically."""
-    with _atomic(path) as tmp:
-        tmp.write_text(text)
 
 
 def check_history_path(path: Path) -> None:
@@ -107,7 +80,7 @@ def plot_history(path: Path, history: list[dict], title: str = "PSO convergence"
     ax.legend()
     fig.tight_layout()
     try:
-        with _atomic(path) as tmp:
+        with atomic_path(path) as tmp:
             fig.savefig(tmp, format="png")
     finally:
         plt.close(fig)
@@ -120,7 +93,7 @@ def record_history(path: Path, history: list[dict], names: tuple[str, ...]) -> N
     if Path(path).suffix.lower() != ".rrd":
         raise TestbedError(f"--record must end in .rrd, got {path}", "record")
     k = np.array([r["iteration"] for r in history])
-    with _atomic(path) as tmp:
+    with atomic_path(path) as tmp:
         rec = rr.RecordingStream(APP_ID, recording_id="testbed-optimize")
         rec.save(tmp)
         index = [rr.TimeColumn("iteration", sequence=k)]
