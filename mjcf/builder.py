@@ -145,10 +145,9 @@ def build_xml(vehicle: Vehicle, hfield: HField, dva: bool = True, options=None, 
         source = f'nrow="2" ncol="{ncol}"'
     else:
         source = f'file="{hfield_file}"'
-    mem_mb = max(1, int(np.ceil(2 * ncol * 4 * 3 / 2**20)) + 1)
     values = dict(
         vehicle_name=v.name, variant="dva" if dva else "iwm", dt=repr(o.dt), integrator=o.integrator,
-        g=repr(v.g), memory=f"{mem_mb}M", hfield_source=source, hf_rx=repr(rx), hf_ry=repr(_HF_RY),
+        g=repr(v.g), memory="4M", hfield_source=source, hf_rx=repr(rx), hf_ry=repr(_HF_RY),
         hf_rz=repr(rng), hf_base="0.1", hf_x=repr(hfield.s_lo + rx), hf_z=repr(lo), light_x=repr(start),
         start=repr(float(start)), wheel_radius=repr(radius), carriage_armature=repr(_CARRIAGE_ARMATURE),
         wheel_mass=repr(v.mu - patch_mass), ks=repr(v.ks), cs=repr(v.cs), susp_range=susp_range,

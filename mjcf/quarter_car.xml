@@ -25,7 +25,7 @@
          the constraint solver runs only for the contact tyre or the bump stops -->
     <flag contact="$flag_contact" constraint="$flag_constraint"/>
   </option>
-  <size memory="$memory"/>
+  <size memory="$memory"/>  <!-- mjData arena: a few contacts at most; the hfield lives in mjModel -->
   <visual><global offwidth="1280" offheight="720"/></visual>
   <default>
     <default class="visual"><geom contype="0" conaffinity="0" group="1"/></default>

@@ -9,7 +9,9 @@ import warnings
 import pytest
 
 from testbed.plant import quarter_car
-from testbed.sim.consistency import CASES, linearisation, run_case, static_deflection
+from testbed.road import Bump
+from testbed.sim import ActuatorSpec, simulate
+from testbed.sim.consistency import CASES, linearisation, nrms, riccati_controller, run_case, static_deflection
 
 CASE = {c.name: c for c in CASES}
 
@@ -80,3 +82,21 @@ def test_iso_b_with_synthesised_controller_fault_and_delay_below_point1_percent(
     r = run_case(vehicle, CASE["iso_b_40kmh_fault04_delay5ms"], "force", controller=cor1)
     assert r["controller"] == cor1.name
     assert max(r["nrms"].values()) <= 1e-3, r["nrms"]
+
+
+def test_iwm_ev_bump_force_tyre_nrms_below_point05_percent(vehicle):
+    # the variant without DVA (motor rigid on the wheel): same bound as the DVA-EV
+    r = run_case(vehicle, CASE["bump_passive"], "force", dva=False)
+    assert max(r["nrms"].values()) <= 5e-4, r["nrms"]
+
+
+def test_delayed_controller_state_and_varying_delay_agree_on_both_plants(vehicle):
+    # Theorem 1's Akd xk(t - d(t)) path with a varying delay (d = 5 ms, mu = 0.3) and a fault step:
+    # the same chain and sampled controller on both plants, so the 0.05 % bound still holds
+    ctrl = riccati_controller(quarter_car(vehicle), delayed_fraction=0.5)
+    act = ActuatorSpec.varying_delay(5e-3, 0.3, fault=0.4, fault_onset=0.15)
+    road = Bump(start=1.0).profile(25.0)
+    kw = dict(controller=ctrl, actuator=act)
+    phys = simulate(vehicle, road, 25 / 3.6, 3.0, **kw)
+    lin = simulate(vehicle, road, 25 / 3.6, 3.0, plant="linear", **kw)
+    assert max(nrms(phys, lin).values()) <= 5e-4

@@ -58,6 +58,7 @@ def _render(d: dict) -> str:
         rows.append([case, tyre, sig, value * 100])
     head = (f"eigenvalues max rel err {d['eigenvalue_max_rel_err']:.2e}; static tyre deflection rel err "
             f"{d['static_tyre_deflection_rel_err']:.2e}; forward speed max rel dev "
-            f"{max(d['speed_dev'].values()):.2e}")
+            f"{max(d['speed_dev'].values()):.2e}\ncontrollers: "
+            + ", ".join(f"{case} {name}" for case, name in d["controllers"].items()))
     return head + "\n\n" + table(rows, ["case", "tyre", "signal", "nRMS %"],
                                  title="physics vs linear twin (one-sided tyre), nRMS = RMS(diff)/RMS(linear)")
