@@ -94,7 +94,7 @@ def _eps_max(sp: ScaledPlant) -> float:
 
 def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), delay: float = 0.0, mu: float = 0.0,
            constraints: bool = True, rho: float = 1.0, gamma: float | None = None, resolve_factor: float = 1.05,
-           theta_r: float = 1.0, rate_hz: float = 1000.0, n_grid: int = 61, coarse: int = 4, golden: int = 4,
+           theta_r: float = 1.0, rate_hz: float = 1000.0, n_grid: int = 61, coarse: int | None = None, golden: int = 4,
            name: str | None = None) -> DesignResult:
     """Design, reconstruct and certify one controller; see the package docstring for every option."""
     if design not in DESIGNS:
@@ -111,6 +111,8 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
         raise TestbedError(f"design {design!r} is delay-free; use design 'thm1' for delay {delay} s", "delay")
     if design == "thm1" and not delay > 0:
         raise TestbedError("design 'thm1' needs a delay bound > 0 s (use 'cor1' without delay)", "delay")
+    if coarse is None:  # thm1's feasible eps window is narrower (README): a finer first grid
+        coarse = 6 if design == "thm1" else 4
     t0 = time.perf_counter()
     sp = scale(plant)
     options = {"design": design, "lambda_range": [lo, hi], "delay": delay, "mu": mu, "constraints": constraints,
