@@ -13,10 +13,10 @@ Tyre models (``PhysicsOptions.tyre``):
   the road height: each step it is set to ``h(x_k)`` and its rate to ``(h(x_k+1) - h(x_k))/dt``,
   so every RK4 stage sees the road linear within the step, the same first-order hold the
   linear twin's road velocity input gives. No Python callback runs inside the step.
-* ``"contact"``: a light contact-patch body (``contact_patch_mass``, 0.25 kg, taken from mu; 1 kg doubles the tyre-load error at touch-down) on a
+* ``"contact"``: a light contact-patch body (``contact_patch_mass``, 0.25 kg, taken from mu; 1 kg raises the tyre-load error at touch-down from 0.50 to 0.68 %) on a
   slide joint of stiffness kt with a lower limit, in stiff frictionless engine contact with
   the hfield (sphere, ``priority``, solref at the 2*dt clamp). A real engine contact; it needs
-  ``dt <= 1e-4`` s (it chatters at 1e-3 and the patch mode is under-resolved at 2e-4). The carriage is then held kinematically on its path.
+  ``dt <= 1e-4`` s (it chatters at 1e-3; at 2e-4 a saturating controller sees 5 % errors). The carriage is then held kinematically on its path.
 
 Refused (TestbedError, limits stated): ``dt`` above :data:`MAX_DT` or hfield spacing above
 :data:`MAX_SPACING` for the tyre model. Divergence (a MuJoCo warning, a non-finite state or a
@@ -43,7 +43,7 @@ from testbed.vehicle import Vehicle
 
 TYRE_MODELS = ("force", "contact")
 #: largest physics step per tyre model, s (force tyre: RK4 accuracy on the 12 Hz wheel hop and
-#: the road's first-order hold; contact tyre: the engine contact chatters above it, DESIGN.md 4b).
+#: the road's first-order hold; contact tyre: bump nRMS with cor1 is 0.8 % at 1e-4, 5.5 % at 2e-4).
 MAX_DT = {"force": 2e-3, "contact": 1e-4}
 #: largest hfield spacing per tyre model, m (the surface is linear between samples; at 2 cm the
 #: bump's height error is 2.5e-5 m, 0.025 % of its height; 10 cm costs ~1 %).
