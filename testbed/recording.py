@@ -8,7 +8,8 @@
 ``body_acc``, ``susp_defl``, ...; SI, from the static equilibrium). What a recording holds
 (entity paths; timeline ``time``, a duration in seconds):
 
-* ``/timeseries/<quantity>/<plant>``: every column of every plant, so the physics model and
+* ``/timeseries/<quantity>/<plant>``: every column of every plant (labels made path-safe by
+  :func:`entity_name`), so the physics model and
   the linear twin of one quantity share a panel. The actuator panel holds ``<plant>_cmd``
   (controller command) and ``<plant>_applied`` (after delay, fault and saturation).
 * ``/timeseries/<quantity>/limit_upper`` and ``limit_lower``: the hard limits as flat
@@ -28,6 +29,7 @@ file is written to a temporary name and renamed, so a failed write leaves no .rr
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from collections.abc import Mapping
@@ -60,6 +62,11 @@ _REST = {"wheel": 0.30, "motor": 0.30, "body": 0.75}
 _HALF = {"wheel": (0.30, 0.10, 0.30), "motor": (0.12, 0.16, 0.12), "body": (0.60, 0.40, 0.15)}
 _BOX_COLORS = {"wheel": (60, 60, 60), "motor": (200, 120, 40), "body": (90, 140, 200)}
 _MAX_3D_RATE = 100.0  # Hz
+
+
+def entity_name(label: str) -> str:
+    """A label as one entity-path part: letters, digits, ``_`` and ``-`` only."""
+    return re.sub(r"[^A-Za-z0-9_\-]+", "_", label).strip("_") or "run"
 
 
 def _limits(vehicle: Vehicle) -> dict[str, float]:
@@ -101,9 +108,9 @@ def _log_bodies(rec, rr, plant: str, series: Mapping[str, np.ndarray], speed: fl
     time = [rr.TimeColumn("time", duration=t[idx])]
     for body, z in heights.items():
         centers = np.column_stack([x, np.full(idx.size, offset_y), _REST[body] + z])
-        rec.log(f"world/{plant}/{body}", rr.Boxes3D(half_sizes=[_HALF[body]], colors=[_BOX_COLORS[body]],
+        rec.log(f"world/{entity_name(plant)}/{body}", rr.Boxes3D(half_sizes=[_HALF[body]], colors=[_BOX_COLORS[body]],
                                                    fill_mode="solid"), static=True)
-        rec.send_columns(f"world/{plant}/{body}", indexes=time, columns=rr.Boxes3D.columns(centers=centers))
+        rec.send_columns(f"world/{entity_name(plant)}/{body}", indexes=time, columns=rr.Boxes3D.columns(centers=centers))
 
 
 def write_recording(path: str | Path, runs: Mapping[str, Mapping[str, np.ndarray]], vehicle: Vehicle,
@@ -137,12 +144,14 @@ def write_recording(path: str | Path, runs: Mapping[str, Mapping[str, np.ndarray
                 for col in cols:
                     if col not in series:
                         continue
-                    leaf = plant if len(cols) == 1 else f"{plant}_{col.split('_', 1)[1]}"
+                    suffix = "" if len(cols) == 1 else "_" + col.split("_", 1)[1]
+                    leaf = entity_name(plant) + suffix
                     entity = f"timeseries/{q}/{leaf}"
                     rgb = _PALETTE[k % len(_PALETTE)]
                     if col == "u_cmd":
                         rgb = tuple(int(c * 0.55) for c in rgb)
-                    rec.log(entity, rr.SeriesLines(colors=[rgb], names=[leaf]), static=True)
+                    rec.log(entity, rr.SeriesLines(colors=[rgb], names=[plant + suffix.replace("_", " ")]),
+                            static=True)
                     _send_scalars(rec, rr, entity, np.asarray(series["t"], dtype=float), series[col])
             if q in limits:
                 for side, sign in (("limit_upper", 1.0), ("limit_lower", -1.0)):

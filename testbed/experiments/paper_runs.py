@@ -90,12 +90,29 @@ def run_group(target: str, out: str | Path, plant: str | None = None, duration: 
         time_responses(png, series, vehicle, title=f"{title} ({plant_name})",
                        t_max=None if reference is not None else 2.5)
         plots.append(str(png))
+    _relative_to_passive(rows)
     limits = [{"plant": p, "controller": label, **r.metrics["plants"][p]["limits"],
                "limits_ok": r.metrics["plants"][p]["limits_ok"]}
               for (label, _, _), r in zip(members, results) for p in r.metrics["plants"]]
     claims = _claims(target, rows)
     return {"target": target, "title": title, "rows": rows, "limits": limits, "claims": claims,
             "plots": plots, "folders": [str(r.folder) for r in results], "has_paper": reference is not None}
+
+
+def _relative_to_passive(rows: list[dict]) -> None:
+    """Add ``ours_vs_passive`` (and ``paper_vs_passive``): each RMS over the passive car's.
+
+    The paper's road is several times weaker than the class it names (Table 2 ratios), so
+    absolute ratios carry that factor; relative to passive it cancels.
+    """
+    base = {(r["plant"], r["quantity"]): r for r in rows if r["controller"] == "passive"}
+    for r in rows:
+        b = base.get((r["plant"], r["quantity"]))
+        if b is None or r["quantity"] == "u_applied":
+            continue
+        r["ours_vs_passive"] = r["rms"] / b["rms"] if b["rms"] else None
+        if r.get("paper") is not None and b.get("paper"):
+            r["paper_vs_passive"] = r["paper"] / b["paper"]
 
 
 def _value(rows, plant, controller, quantity, stat="rms"):
@@ -134,14 +151,23 @@ def _claims(target: str, rows: list[dict]) -> list[dict]:
 
 def render(data: dict) -> str:
     rows = data["rows"]
+    plants = list(dict.fromkeys(r["plant"] for r in rows))
+    by = {(r["controller"], r["quantity"], r["plant"]): r for r in rows}
+    keys = list(dict.fromkeys((r["controller"], r["quantity"]) for r in rows))
+    first = plants[0]
     if data["has_paper"]:
-        body = [[r["plant"], r["controller"], r["quantity"], r["rms"], r["paper"], r["ratio"]] for r in rows]
-        parts = [table(body, ["plant", "controller", "quantity", "ours (RMS)", "paper", "ours/paper"],
-                       title=data["title"])]
+        header = ["controller", "quantity", *(f"{p} RMS" for p in plants), "paper", f"{first}/paper",
+                  f"{first} vs passive", "paper vs passive"]
+        body = [[c, q, *(by[(c, q, p)]["rms"] for p in plants), by[(c, q, first)]["paper"],
+                 by[(c, q, first)]["ratio"], by[(c, q, first)].get("ours_vs_passive"),
+                 by[(c, q, first)].get("paper_vs_passive")] for c, q in keys]
+        parts = [table(body, header, title=data["title"] + " (vs passive: RMS over the passive car's)")]
     else:
-        body = [[r["plant"], r["controller"], r["quantity"], r["rms"], r["peak"]] for r in rows]
-        parts = [table(body, ["plant", "controller", "quantity", "RMS", "peak"],
-                       title=data["title"] + " (the paper shows plots only)")]
+        header = ["controller", "quantity", *(f"{p} RMS" for p in plants), *(f"{p} peak" for p in plants),
+                  f"{first} RMS vs passive"]
+        body = [[c, q, *(by[(c, q, p)]["rms"] for p in plants), *(by[(c, q, p)]["peak"] for p in plants),
+                 by[(c, q, first)].get("ours_vs_passive")] for c, q in keys]
+        parts = [table(body, header, title=data["title"] + " (the paper shows plots only)")]
     lim = [[r["plant"], r["controller"], r.get("stroke"), r.get("tyre_load"), r.get("bearing"),
             r.get("actuator"), r["limits_ok"]] for r in data["limits"]]
     parts.append(table(lim, ["plant", "controller", "stroke", "tyre load", "bearing", "actuator", "limits ok"],

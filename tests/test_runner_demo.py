@@ -1,0 +1,88 @@
+"""The design cache and `testbed demo` (its machinery, on cheap controllers)."""
+
+import json
+import types
+
+import numpy as np
+import pytest
+
+from controllers.law import Controller
+from testbed import runner
+from testbed.commands import demo
+from testbed.plant import quarter_car
+from testbed.recording import read_recording
+
+
+def _fake_design(calls):
+    def design(plant, method, lambda_range, constraints, **kwargs):
+        calls.append((method, lambda_range, kwargs))
+        ctrl = Controller(kind="state_feedback", name=method, states=plant.states, K=np.zeros((1, plant.n)),
+                          certificate={"passed": True}, design={"design": method})
+        return types.SimpleNamespace(controller=ctrl, certificate=ctrl.certificate, gamma=1.0)
+    return design
+
+
+def test_design_is_cached_by_its_options_in_the_cache_dir(tmp_path, monkeypatch, vehicle):
+    import controllers.design
+
+    calls = []
+    monkeypatch.setattr(controllers.design, "design", _fake_design(calls))
+    monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path / "cache"))
+    plant = quarter_car(vehicle)
+    opts = {"method": "cor1", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
+            "rate_hz": 1000.0, "options": {}}
+    a = runner.cached_design(plant, vehicle, opts, True, "deflections")
+    b = runner.cached_design(plant, vehicle, opts, True, "deflections")
+    assert len(calls) == 1 and a.to_dict() == b.to_dict()
+    assert len(list((tmp_path / "cache" / "controllers").glob("cor1-*.json"))) == 1
+    runner.cached_design(plant, vehicle, {**opts, "lambda_range": [0.7, 1.0]}, True, "deflections")
+    runner.cached_design(plant, vehicle.replace(ks=40000.0), opts, True, "deflections")
+    assert len(calls) == 3  # other options, another car: designed again
+
+
+def test_damaged_cache_entry_is_designed_again(tmp_path, monkeypatch, vehicle):
+    import controllers.design
+
+    calls = []
+    monkeypatch.setattr(controllers.design, "design", _fake_design(calls))
+    monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path))
+    plant = quarter_car(vehicle)
+    opts = {"method": "sf", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
+            "rate_hz": 1000.0, "options": {}}
+    runner.cached_design(plant, vehicle, opts, True, "deflections")
+    entry = next((tmp_path / "controllers").glob("sf-*.json"))
+    entry.write_text("{ not json")
+    runner.cached_design(plant, vehicle, opts, True, "deflections")
+    assert len(calls) == 2 and json.loads(entry.read_text())["kind"] == "state_feedback"
+
+
+def test_cache_dir_follows_the_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path / "c"))
+    assert runner.cache_dir() == tmp_path / "c"
+    monkeypatch.delenv("TESTBED_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert runner.cache_dir() == tmp_path / "xdg" / "iwm-testbed"
+
+
+def test_demo_prints_the_comparison_and_records_every_controller(tmp_path, monkeypatch, capsys):
+    # the paper's reference gains stand in for the two syntheses (those are tested in tests/test_reproduce.py
+    # and by the synthesis issue); everything else is the demo's own path
+    monkeypatch.setattr(demo, "MEMBERS", {"passive": "bump_passive", "Kc (ref. 43)": "bump_60loss_kc",
+                                          "Kfinite": "bump_60loss_kfinite"})
+    from testbed.cli import main
+
+    assert main(["demo", "--out", str(tmp_path), "--plant", "linear", "--duration", "0.6", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [r["controller"] for r in data["rows"]] == ["passive", "Kc (ref. 43)", "Kfinite"]
+    assert data["rows"][0]["body_acc_change"] == 0.0
+    rec = read_recording(data["recording"])
+    for entity in ("passive", "Kc_ref_43", "Kfinite"):
+        assert f"/timeseries/body_acc/{entity}" in rec and f"/world/{entity}/body" in rec
+    assert (tmp_path / "demo" / "comparison.png").stat().st_size > 10_000
+
+
+def test_demo_refuses_a_non_positive_duration(capsys):
+    from testbed.cli import main
+
+    assert main(["demo", "--duration", "0"]) == 2
+    assert "--duration" in capsys.readouterr().err
