@@ -42,11 +42,11 @@ from testbed.errors import TestbedError
 from testbed.vehicle import Vehicle
 
 TYRE_MODELS = ("force", "contact")
-#: largest physics step per tyre model, s (force tyre: RK4 accuracy on the 12 Hz wheel hop and
-#: the road's first-order hold; contact tyre: bump nRMS with cor1 is 0.8 % at 1e-4, 5.5 % at 2e-4).
+#: largest physics step per tyre model, s (force tyre: bump nRMS with cor1 1.1e-5 at 1e-3, 9e-5 at
+#: 2e-3, RK4 on the 12 Hz wheel hop and the road's first-order hold; contact tyre: bump nRMS with cor1 is 0.8 % at 1e-4, 5.5 % at 2e-4).
 MAX_DT = {"force": 2e-3, "contact": 1e-4}
-#: largest hfield spacing per tyre model, m (the surface is linear between samples; at 2 cm the
-#: bump's height error is 2.5e-5 m, 0.025 % of its height; 10 cm costs ~1 %).
+#: largest hfield spacing per tyre model, m (the surface is linear between samples; measured bump
+#: nRMS against the 1 cm profile: 0.039 % at 2 cm, 0.29 % at 5 cm, 1.2 % at 10 cm).
 MAX_SPACING = {"force": 0.02, "contact": 0.02}
 DIVERGED_M = 1e3  # m; a deflection this large is a diverged run, not a car
 _BAD = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADCTRL")
