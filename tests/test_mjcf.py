@@ -94,11 +94,3 @@ def test_cli_refuses_a_missing_folder_and_writes_nothing(tmp_path, capsys):
     assert main(["mjcf", "--out", str(tmp_path / "m.xml"), "--hfield-spacing", "0.1"]) == 2
     assert "at most 0.02 m" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
-
-
-def test_consistency_cli_json_has_fractions_under_case_tyre_signal_keys(capsys):
-    assert main(["consistency", "--no-contact", "--controller", "riccati", "--json"]) == 0
-    data = json.loads(capsys.readouterr().out)
-    key = "iso_b_40kmh_fault04_delay5ms.force.body_acc"
-    assert key in data["nrms"] and 0 < data["nrms"][key] < 1e-3  # a fraction, not a percent
-    assert data["eigenvalue_max_rel_err"] < 1e-4

@@ -154,7 +154,7 @@ def test_controller_for_other_states_or_sensors_is_refused(vehicle, bump):
         simulate(vehicle, bump, SPEED, 0.1, controller=c, measured="paper")
     assert e.value.field == "controller.Cy"
     with pytest.raises(TestbedError) as e:
-        simulate(vehicle, bump, SPEED, 0.1, controller=c, sensor_noise={"body_acc": 0.1})
+        simulate(vehicle, bump, SPEED, 0.1, controller=c, sensor_noise={"body_vel": 0.1})
     assert e.value.field == "sensor_noise"
 
 
@@ -163,3 +163,11 @@ def test_iso_road_runs_on_both_plants_with_identical_road_samples(vehicle):
     a = simulate(vehicle, road, 40 / 3.6, 2.0)
     b = simulate(vehicle, road, 40 / 3.6, 2.0, plant="linear")
     assert np.allclose(a["road_height"], b["road_height"], atol=1e-8)  # float32 hfield vs float64 profile
+
+
+def test_accelerometer_noise_changes_only_the_recorded_body_acc(vehicle, bump):
+    c = lqg(quarter_car(vehicle))
+    clean = simulate(vehicle, bump, SPEED, 0.5, controller=c, plant="linear")
+    noisy = simulate(vehicle, bump, SPEED, 0.5, controller=c, plant="linear", sensor_noise={"body_acc": 0.05})
+    assert np.array_equal(clean["u_cmd"], noisy["u_cmd"])  # the controller does not see it
+    assert np.std(noisy["body_acc"] - clean["body_acc"]) == pytest.approx(0.05, rel=0.1)  # 500 samples

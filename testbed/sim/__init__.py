@@ -95,7 +95,9 @@ def simulate(
         controller_rate_hz: sample rate of the controller; ``1/rate`` must be a whole
             number of physics steps.
         sensor_noise: standard deviation (SI) of white Gaussian noise added to each named
-            measurement the controller sees (``{"susp_defl": 1e-4}``); seeded by ``seed``.
+            measurement the controller sees (``{"susp_defl": 1e-4}``), and with key ``"body_acc"``
+            to the recorded body acceleration (the accelerometer; the controller does not use it).
+            Seeded by ``seed``; the recorded deflections stay noise-free.
         one_sided_tyre: linear twin only: clip the tyre force at zero (lift-off), as the
             physics tyre always does.
         measured: which outputs the controller measures (:data:`testbed.plant.MEASURED_CHOICES`);
@@ -135,7 +137,9 @@ def simulate(
     chain = build_chain(actuator or ActuatorSpec(), dt, steps, sample_every, vehicle.limits.umax)
     samples = (steps + sample_every - 1) // sample_every
     sampled = SampledController(ctrl, sample_every * dt, samples, chain.delay[::sample_every])
-    noise = _noise(sensor_noise, meas_names, samples, seed)
+    spec = dict(sensor_noise or {})
+    acc_noise = spec.pop("body_acc", 0.0)
+    noise = _noise(spec, meas_names, samples, seed)
 
     t, xg, _ = road.at_speed(speed, dt, steps * dt, start)  # refuses a road too short
     distance = start + speed * t
@@ -151,6 +155,11 @@ def simulate(
     else:
         u_cmd, u_applied = run(model, sampled, chain, sample_every, sensor, noise)
     out = {"t": t[:-1].copy(), **model.series(), "u_cmd": u_cmd, "u_applied": u_applied}
+    if acc_noise:
+        if not (isinstance(acc_noise, (int, float)) and 0 <= acc_noise < math.inf):
+            raise TestbedError("sensor_noise['body_acc'] must be a standard deviation >= 0 in m/s^2", "sensor_noise")
+        # the accelerometer's own stream, so adding it leaves the controller's noise unchanged
+        out["body_acc"] = out["body_acc"] + acc_noise * np.random.default_rng([seed, 1]).standard_normal(steps)
     return out
 
 
@@ -172,7 +181,7 @@ def _noise(spec, names, samples, seed):
     unknown = sorted(set(spec) - set(names))
     if unknown:
         raise TestbedError(f"sensor_noise for {unknown[0]!r}, which the controller does not measure; "
-                           f"accepted: {', '.join(names)}", "sensor_noise")
+                           f"accepted: {', '.join(names)}, body_acc", "sensor_noise")
     std = np.array([float(spec.get(n, 0.0)) for n in names])
     if np.any(~np.isfinite(std)) or np.any(std < 0):
         raise TestbedError("sensor_noise standard deviations must be >= 0 and finite", "sensor_noise")
