@@ -40,12 +40,27 @@ solver; see :mod:`controllers.certificate`. The LMIs and their derivation: docs/
 import importlib
 
 # Lazy: importing controllers.law (the contract, used by every simulation) must not pull in cvxpy.
-_PUBLIC = {"design": "controllers.design", "DesignResult": "controllers.design", "DESIGNS": "controllers.design",
-           "verify": "controllers.certificate", "reference_gain": "controllers.reference"}
-__all__ = sorted(_PUBLIC)
+_PUBLIC = {"DesignResult": "controllers.design", "DESIGNS": "controllers.design"}
+__all__ = ["DESIGNS", "DesignResult", "design", "reference_gain", "verify"]
+
+
+def verify(controller, plant, lambda_range=None, delay=None, rate_hz=1000.0, **options):
+    """The certificate of a controller on a plant (:func:`controllers.certificate.verify`)."""
+    from controllers.certificate import verify as _verify
+
+    return _verify(controller, plant, lambda_range, delay=delay, rate_hz=rate_hz, **options)
+
+
+def reference_gain(name, plant):
+    """The paper's quoted gain "Kfinite" or "Kc" (:func:`controllers.reference.reference_gain`)."""
+    from controllers.reference import reference_gain as _reference_gain
+
+    return _reference_gain(name, plant)
 
 
 def __getattr__(name):
+    if name == "design":  # the submodule, callable as the function (see controllers/design.py)
+        return importlib.import_module("controllers.design")
     if name in _PUBLIC:
         return getattr(importlib.import_module(_PUBLIC[name]), name)
     raise AttributeError(f"module 'controllers' has no attribute {name!r}")

@@ -8,6 +8,8 @@ the solver returned, so a status of "optimal" alone never makes a controller.
 
 from __future__ import annotations
 
+import warnings
+
 import cvxpy as cp
 import numpy as np
 
@@ -25,7 +27,9 @@ def sym(block) -> cp.Expression:
 
 def solve(problem: cp.Problem) -> tuple[bool, int, str]:
     try:
-        problem.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
+        with warnings.catch_warnings():  # "solution may be inaccurate": judged by the residual check instead
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
     except cp.error.SolverError as exc:  # Clarabel InsufficientProgress and friends
         return False, _iters(problem), f"solver error: {str(exc).splitlines()[0]}"
     ok = problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)

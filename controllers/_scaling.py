@@ -37,6 +37,7 @@ class ScaledPlant:
     Tx: np.ndarray  # (n,) state scales
     Tu: float
     Ty: np.ndarray  # (m,) measurement scales
+    Dy: np.ndarray | None = None  # (m, nw) disturbance to measurement (None: zero; only cor1 uses it)
 
     @property
     def n(self) -> int:

@@ -75,19 +75,21 @@ class Problem:
         self.bound = cp.Parameter(nonneg=True, value=1.0)
         g = cp.Variable() if mode == "min" else cp.Parameter(nonneg=True, value=1.0)
         I, Z = np.eye(n), np.zeros
+        nw, nz = B1.shape[1], C1.shape[0]
+        Dy = np.zeros((m, nw)) if sp.Dy is None else sp.Dy
         AA = cp.bmat([[A @ X + lm * B2 @ Ch, A], [Ah, Y @ A + Bh @ Cy]])
-        BB = cp.vstack([B1, Y @ B1])
+        BB = cp.vstack([B1, Y @ B1 + Bh @ Dy])
         CC = cp.hstack([C1 @ X + lm * D1 @ Ch, C1])
         one = np.eye(1)
-        rows = [[AA + AA.T, BB, CC.T], [BB.T, -cp.reshape(g, (1, 1), order="C"), Z((1, 1))], [CC, Z((1, 1)), -one]]
+        rows = [[AA + AA.T, BB, CC.T], [BB.T, -g * np.eye(nw), Z((nw, nz))], [CC, Z((nz, nw)), -np.eye(nz)]]
         if lc > 0:
             Hx = cp.vstack([B2, Y @ B2])
             E = cp.hstack([lc * Ch, Z((1, n))])
             rows[0] += [self.eps * Hx, E.T]
-            rows[1] += [Z((1, 1)), Z((1, 1))]
-            rows[2] += [self.eps * D1, Z((1, 1))]
-            rows.append([self.eps * Hx.T, Z((1, 1)), self.eps * D1.T, -self.eps * one, Z((1, 1))])
-            rows.append([E, Z((1, 1)), Z((1, 1)), Z((1, 1)), -self.eps * one])
+            rows[1] += [Z((nw, 1)), Z((nw, 1))]
+            rows[2] += [self.eps * D1, Z((nz, 1))]
+            rows.append([self.eps * Hx.T, Z((1, nw)), self.eps * D1.T, -self.eps * one, Z((1, 1))])
+            rows.append([E, Z((1, nw)), Z((1, nz)), Z((1, 1)), -self.eps * one])
         L = sym(cp.bmat(rows))
         XI = sym(cp.bmat([[X, I], [I, Y]]))
         cons = [L << -MARGIN * np.eye(L.shape[0]), XI >> MARGIN * np.eye(2 * n)]

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import time
+import types
 from importlib import metadata
 from typing import Any
 
@@ -232,3 +234,14 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
 def _summary(check: dict) -> str:
     keys = [k for k, v in check.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
     return ", ".join(f"{k}={check[k]:.4g}" for k in keys[:4])
+
+
+class _CallableModule(types.ModuleType):
+    """``controllers.design`` is both this module and the function: importing the submodule
+    replaces the package attribute, so the module itself forwards calls to :func:`design`."""
+
+    def __call__(self, *args, **kwargs):
+        return design(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -15,7 +15,7 @@ from testbed import __version__
 from testbed.errors import TestbedError
 
 #: command modules, in the order ``testbed --help`` lists them.
-COMMANDS = ["model", "rms", "reproduce", "optimize", "run", "sweep", "mjcf", "consistency", "demo"]
+COMMANDS = ["model", "rms", "reproduce", "optimize", "run", "sweep", "mjcf", "consistency", "demo", "synthesize", "verify"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,82 @@
+"""``testbed synthesize``: design a controller by LMIs, certify it, write the controller file.
+
+Nothing is written unless the design is feasible and its certificate passes (the file is
+written atomically). See :mod:`controllers` for the designs and options.
+"""
+
+from __future__ import annotations
+
+from testbed.commands._common import add_json, add_vehicle, vehicle_and_plant
+from testbed.errors import TestbedError
+from testbed.report import emit, table
+
+
+def parse_interval(text: str) -> tuple[float, float]:
+    """``"0.4:1"`` -> (0.4, 1.0); ``"0.7"`` -> (0.7, 0.7)."""
+    parts = str(text).split(":")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise TestbedError(f"--lambda must be LO:HI or one number, got {text!r}", "lambda") from None
+    if len(values) == 1:
+        values *= 2
+    if len(values) != 2:
+        raise TestbedError(f"--lambda must be LO:HI or one number, got {text!r}", "lambda")
+    return values[0], values[1]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("synthesize", help="LMI controller design (cor1, thm1, sf) with its certificate")
+    p.add_argument("--design", choices=["cor1", "thm1", "sf"], default="cor1",
+                   help="cor1: Corollary 1 (faults); thm1: Theorem 1 (faults and delay); sf: state feedback")
+    p.add_argument("--lambda", dest="lam", default="0.4:1", metavar="LO:HI",
+                   help="actuator fault interval, u = lambda u_d (default 0.4:1)")
+    p.add_argument("--delay", type=float, default=None, help="delay bound d in s (thm1; default 0.005)")
+    p.add_argument("--mu", type=float, default=0.0, help="delay rate bound, d'(t) <= mu < 1 (thm1)")
+    p.add_argument("--theta-r", type=float, default=1.0, help="theta_R of Theorem 1 (default 1, the paper's)")
+    p.add_argument("--rho", type=float, default=1.0, help="energy level: constraints hold for ||w||^2 <= rho/gamma^2")
+    p.add_argument("--gamma", type=float, default=None, help="target gamma (default 1.05 x the optimum)")
+    p.add_argument("--no-constraints", action="store_true", help="drop the output and actuator constraint LMIs")
+    p.add_argument("--rate-hz", type=float, default=1000.0, help="controller sample rate for the certificate")
+    p.add_argument("--name", default=None, help="controller name (default: the design)")
+    p.add_argument("--out", required=True, metavar="FILE", help="controller JSON file to write")
+    add_vehicle(p, measured=True)
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def summary_rows(cert: dict) -> list[list]:
+    rows = []
+    for name, check in cert["checks"].items():
+        nums = {k: v for k, v in check.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        text = ", ".join(f"{k} {v:.4g}" for k, v in list(nums.items())[:4])
+        if name == "energy_to_peak":
+            text = ", ".join(f"{r['name']} {r['ratio']:.3f}" for r in check["rows"]) + " (peak/limit)"
+        rows.append([name, "pass" if check["passed"] else "FAIL", text])
+    return rows
+
+
+def _render(data: dict) -> str:
+    head = [["design", data["design"]], ["lambda", f"{data['lambda_range'][0]:g}:{data['lambda_range'][1]:g}"],
+            ["delay s", data["delay"]], ["gamma_opt", data["gamma_opt"]], ["gamma (returned)", data["gamma"]],
+            ["eps1", data["eps1"]], ["cond [X I; I Y]", data["conditioning"].get("cond_XI")],
+            ["solver iterations", data["iterations"]], ["seconds", data["seconds"]], ["file", data["out"]]]
+    return "\n".join([table(head, ["quantity", "value"], title="synthesis"), "",
+                      table(summary_rows(data["certificate"]), ["check", "result", "numbers"],
+                            title=f"certificate: {'passed' if data['certificate']['passed'] else 'FAILED'}")])
+
+
+def run(args) -> None:
+    import controllers
+
+    lo, hi = parse_interval(args.lam)
+    delay = args.delay if args.delay is not None else (0.005 if args.design == "thm1" else 0.0)
+    _, plant = vehicle_and_plant(args)
+    r = controllers.design(plant, args.design, (lo, hi), delay=delay, mu=args.mu, constraints=not args.no_constraints,
+                           rho=args.rho, gamma=args.gamma, theta_r=args.theta_r, rate_hz=args.rate_hz, name=args.name)
+    r.controller.save(args.out)
+    data = {"design": args.design, "lambda_range": [lo, hi], "delay": delay, "gamma_opt": r.gamma_opt,
+            "gamma": r.gamma, "eps1": r.info.get("eps1"), "conditioning": r.info["conditioning"],
+            "iterations": r.info["iterations"], "seconds": r.info["seconds_design"] + r.info["seconds_certificate"],
+            "out": args.out, "certificate": r.certificate}
+    emit(data, args.json, _render)
