@@ -95,9 +95,10 @@ def equilibrium(vehicle: Vehicle, dva: bool, road_height: float = 0.0, patch_mas
 
 
 def build_xml(vehicle: Vehicle, hfield: HField, dva: bool = True, options=None, start: float = 0.0,
-              hfield_file: str | None = None) -> str:
+              hfield_file: str | None = None, speed: float = 0.0) -> str:
     """The MJCF text. ``hfield_file``: reference elevation data in that file instead of
-    leaving it to be filled after compilation (:func:`compile_model` fills it)."""
+    leaving it to be filled after compilation (:func:`compile_model` fills it). The keyframe
+    ``equilibrium`` holds the static equilibrium at ``start`` with the carriage at ``speed`` m/s."""
     from testbed.sim.physics import PhysicsOptions  # the option record lives with the plant
 
     o = options or PhysicsOptions()
@@ -145,7 +146,13 @@ def build_xml(vehicle: Vehicle, hfield: HField, dva: bool = True, options=None, 
         source = f'nrow="2" ncol="{ncol}"'
     else:
         source = f'file="{hfield_file}"'
+    h0 = float(np.interp(start, hfield.x, hfield.h))
+    key_eq = equilibrium(v, dva, h0, patch_mass if contact else None)
+    joints = ["wheel_z", "susp"] + (["motor_mount"] if dva else []) + (["tyre_spring"] if contact else [])
+    key_qpos = " ".join(repr(float(q)) for q in [start] + [key_eq[j] for j in joints])
+    key_qvel = " ".join([repr(float(speed))] + ["0"] * len(joints))
     values = dict(
+        key_qpos=key_qpos, key_qvel=key_qvel, key_act="" if contact else f'act="{h0!r}"',
         vehicle_name=v.name, variant="dva" if dva else "iwm", dt=repr(o.dt), integrator=o.integrator,
         g=repr(v.g), memory="4M", hfield_source=source, hf_rx=repr(rx), hf_ry=repr(_HF_RY),
         hf_rz=repr(rng), hf_base="0.1", hf_x=repr(hfield.s_lo + rx), hf_z=repr(lo), light_x=repr(start),
@@ -182,7 +189,7 @@ def compile_model(vehicle: Vehicle, hfield: HField, dva: bool = True, options=No
 
 
 def write_model(path: str | Path, vehicle: Vehicle, hfield: HField, dva: bool = True, options=None,
-                start: float = 0.0) -> list[Path]:
+                start: float = 0.0, speed: float = 0.0) -> list[Path]:
     """Write ``path`` (MJCF) and ``<stem>.road.bin`` (MuJoCo's binary hfield format) atomically.
 
     The written model is compiled once before the files are moved into place, so a file that
@@ -190,7 +197,7 @@ def write_model(path: str | Path, vehicle: Vehicle, hfield: HField, dva: bool = 
     """
     path = Path(path)
     bin_name = f"{path.stem}.road.bin"
-    xml = build_xml(vehicle, hfield, dva, options, start, hfield_file=bin_name)
+    xml = build_xml(vehicle, hfield, dva, options, start, hfield_file=bin_name, speed=speed)
     data = hfield.normalised()
     blob = struct.pack("<ii", *data.shape) + data.astype("<f4").tobytes()
     parent = path.parent if str(path.parent) else Path(".")

@@ -78,4 +78,9 @@
     <actuatorfrc name="suspension" actuator="suspension"/>
     $extra_sensors
   </sensor>
+  <keyframe>
+    <!-- static equilibrium on the road height at the start, carriage at the forward speed
+         (the force tyre follows the hfield only when the loop feeds it; see mjcf/README.md) -->
+    <key name="equilibrium" qpos="$key_qpos" qvel="$key_qvel" $key_act/>
+  </keyframe>
 </mujoco>

@@ -59,6 +59,16 @@ def test_model_at_static_equilibrium_does_not_move(vehicle, hf):
     assert np.max(np.abs(d.qacc)) < 1e-9
 
 
+def test_equilibrium_keyframe_is_at_rest_with_the_carriage_at_speed(vehicle, hf):
+    m = mujoco.MjModel.from_xml_string(build_xml(vehicle, hf, speed=5.0))
+    m.hfield_data[:] = hf.normalised().ravel()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("equilibrium").id)
+    mujoco.mj_forward(m, d)
+    assert d.qvel[m.joint("carriage_x").dofadr[0]] == 5.0
+    assert np.max(np.abs(d.qacc)) < 1e-9
+
+
 def test_contact_tyre_variant_has_a_patch_on_a_limited_kt_spring(vehicle, hf):
     m = compile_model(vehicle, hf, options=PhysicsOptions(tyre="contact", dt=1e-4))
     j = m.joint("tyre_spring")

@@ -1,11 +1,16 @@
-"""``testbed mjcf``: write the MuJoCo model (MJCF + binary hfield) for MuJoCo's own viewer."""
+"""``testbed mjcf``: write the MuJoCo model (MJCF + binary hfield) for MuJoCo's own viewer.
+
+Open it with ``python -m mujoco.viewer --mjcf model.xml`` and load the keyframe ``equilibrium``.
+Alone in the viewer the force tyre sees road level 0 (its road height is fed by the closed loop);
+``--tyre contact`` writes the engine-contact tyre, which rides the hfield by itself.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from mjcf.builder import HField, compile_model, write_model
-from testbed.commands._common import add_json
+from testbed.commands._common import add_json, speed_ms
 from testbed.errors import TestbedError
 from testbed.report import emit, table
 from testbed.road import parse_road
@@ -25,6 +30,8 @@ def register(sub) -> None:
     p.add_argument("--dt", type=float, default=None, help="physics step, s (default 1e-3; 1e-4 for the contact tyre)")
     p.add_argument("--hfield-spacing", type=float, default=0.01, help="hfield spacing, m (default 0.01)")
     p.add_argument("--bump-stops", action="store_true", help="suspension travel stops at +-zmax")
+    p.add_argument("--speed-kmh", type=float, default=25.0,
+                   help="forward speed of the 'equilibrium' keyframe, km/h (default 25)")
     add_json(p)
     p.set_defaults(func=run)
 
@@ -41,7 +48,7 @@ def run(args) -> None:
     opts.validate()
     hf = HField.from_profile(road.profile(args.length), 0.0, args.length, opts.hfield_spacing)
     model = compile_model(vehicle, hf, not args.no_dva, opts)
-    paths = write_model(Path(args.out), vehicle, hf, not args.no_dva, opts)
+    paths = write_model(Path(args.out), vehicle, hf, not args.no_dva, opts, speed=speed_ms(args.speed_kmh))
     data = {"files": [str(p) for p in paths], "vehicle": vehicle.name, "variant": "IWM-EV" if args.no_dva else "DVA-EV",
             "road": args.road, "length_m": args.length, "hfield_columns": int(hf.h.size), "tyre": args.tyre,
             "dt": dt, "bodies": model.nbody, "joints": model.njnt, "actuators": model.nu, "sensors": model.nsensor}

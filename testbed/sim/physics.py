@@ -199,9 +199,33 @@ class PhysicsPlant:
         self._vx = int(m.joint("carriage_x").dofadr[0])
         self._tyre_ctrl = int(m.actuator("tyre").id) if not self.contact else -1
         mujoco.mj_forward(m, d)
+        if self.contact:
+            self._seat_patch()
         # cached views (each MjData attribute access builds a new array object) and plain lists
         self._qpos, self._qvel, self._ctrl, self._act, self._sd = d.qpos, d.qvel, d.ctrl, d.act, d.sensordata
         self._rate_l, self._h_l, self._x_l = self._rate.tolist(), self._h.tolist(), list(self._x)
+
+    def _seat_patch(self) -> None:
+        """Lower the wheel into the soft contact until it carries the car (no start-up transient).
+
+        The engine contact pushes only once it penetrates; bisection on the penetration makes the
+        patch's vertical acceleration zero at t = 0 (a few tenths of a micrometre).
+        """
+        m, d = self.model, self.data
+        iw, ip = self._jq["wheel_z"], self._jq["tyre_spring"]
+        vw, vp = self._jv["wheel_z"], self._jv["tyre_spring"]
+        q0 = float(d.qpos[iw])
+        lo, hi = 0.0, 1e-4
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            d.qpos[iw] = q0 - mid
+            mujoco.mj_forward(m, d)
+            if d.qacc[vw] + d.qacc[vp] < 0:  # the patch still falls: push it deeper
+                lo = mid
+            else:
+                hi = mid
+        d.qpos[iw] = q0 - 0.5 * (lo + hi)
+        mujoco.mj_forward(m, d)
 
     def state(self, k: int) -> np.ndarray:
         """Deviation state at t_k from qpos/qvel (the state before step k)."""
