@@ -56,13 +56,6 @@ class ActuatorSpec:
         return ActuatorSpec(delay=lambda t: 0.5 * bound * (1 - np.cos(omega * np.asarray(t))),
                             delay_bound=bound, delay_rate=rate, **kwargs)
 
-    def describe(self) -> dict:
-        """A JSON-friendly summary (profiles are named, not dumped)."""
-        def name(p):
-            return float(p) if isinstance(p, (int, float)) else "profile"
-        return {"delay": name(self.delay), "delay_bound": self.delay_bound, "delay_rate": self.delay_rate,
-                "fault": name(self.fault), "fault_onset": self.fault_onset, "umax": self.umax}
-
 
 def _nonneg(field: str, value, unit: str) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 <= value < math.inf):

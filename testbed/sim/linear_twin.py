@@ -74,9 +74,6 @@ class LinearTwin:
         self.mode = 0  # 0 contact, 1 air
         self.crossings = 0
 
-    def state(self, k: int) -> np.ndarray:
-        return self.x.copy()
-
     def bind_sensor(self, sensor: np.ndarray) -> None:
         self._sensor = sensor
 

@@ -6,7 +6,7 @@ drives either the same way, so consistency is a comparison of two runs of one sc
 
     for k in range(steps):
         if k % sample_every == 0:                        # controller sample
-            u_cmd = sampled.update(plant.measure(k) + noise_j)   # sensor @ state at t_k
+            u_cmd = sampled.update(plant.measure(k) + noise_j)   # sensor @ x(t_k)
         u = chain.apply(sampled.u_cmd, k)                # delay, fault, saturation
         plant.step(k, u)                                 # [t_k, t_k+1) with u held
 """
@@ -32,14 +32,12 @@ class SteppedPlant(Protocol):
     dt: float
     steps: int
 
-    def state(self, k: int) -> np.ndarray:
-        """Deviation state at t_k (before step k), shape (n,), quarter_car order."""
-
     def bind_sensor(self, sensor: np.ndarray) -> None:
         """Fix the measurement matrix (m, n) that :meth:`measure` applies to the state."""
 
     def measure(self, k: int) -> np.ndarray:
-        """``sensor @ state(k)``, shape (m,) (a plant may compute it without the full state)."""
+        """``sensor @ x(t_k)``, shape (m,): x the deviation state before step k in quarter_car
+        order (a plant may pre-compose the map from its own coordinates)."""
 
     def step(self, k: int, u: float) -> None:
         """Advance [t_k, t_k+1) with actuator force ``u`` (N) held; record the outputs at t_k."""

@@ -227,13 +227,6 @@ class PhysicsPlant:
         d.qpos[iw] = q0 - 0.5 * (lo + hi)
         mujoco.mj_forward(m, d)
 
-    def state(self, k: int) -> np.ndarray:
-        """Deviation state at t_k from qpos/qvel (the state before step k)."""
-        d = self.data
-        x = self._Sq @ d.qpos + self._Sv @ d.qvel - self._base
-        x[self._it] -= self._h[k]
-        return x
-
     def bind_sensor(self, sensor: np.ndarray) -> None:
         # sensor @ (Sq qpos + Sv qvel - base - h_k e_t), pre-composed; skip qvel if unused
         self._Mq = sensor @ self._Sq

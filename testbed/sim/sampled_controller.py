@@ -23,7 +23,6 @@ At the sample instants ``t_j = j Tc`` the controller reads its measurement and u
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from controllers.law import Controller
 from testbed.errors import TestbedError
@@ -126,13 +125,3 @@ class SampledController:
         older = self.xk_hist[i - 1] if i - 1 >= 0 else 0.0 * self.xk_hist[0]
         return (1 - f) * newer + f * older
 
-
-def closed_loop_poles(plant_A: np.ndarray, plant_B2: np.ndarray, controller: Controller) -> np.ndarray:
-    """Eigenvalues of the continuous delay-free closed loop (Akd folded into Ak), rad/s."""
-    c = controller
-    if c.kind == "passive":
-        return np.linalg.eigvals(plant_A)
-    if c.kind == "state_feedback":
-        return np.linalg.eigvals(plant_A + plant_B2 @ c.K)
-    A = np.block([[plant_A, plant_B2 @ c.Ck], [c.Bk @ c.Cy, c.Ak + c.Akd]])
-    return scipy.linalg.eigvals(A)
