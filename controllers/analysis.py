@@ -230,7 +230,8 @@ def sampled_loop(plant: LinearPlant, c: Controller, lam: float, dt: float, delay
     """Transition matrix of the sampled closed loop: exact ZOH of plant and controller at ``dt``.
 
     The controller's inputs (y, and xk(k - D) for Akd) are held over each step; the actuator
-    applies ``lam u_d`` computed ``delay_steps`` samples earlier.
+    applies ``lam u_d`` computed ``delay_steps`` = D samples earlier. The delay line holds the
+    scalar u_d (or, with a non-zero Akd, the controller state).
     """
     from testbed.linsim import zoh
 
@@ -238,27 +239,35 @@ def sampled_loop(plant: LinearPlant, c: Controller, lam: float, dt: float, delay
     Ad, Bd = zoh(plant.A, plant.B2, dt)
     if c.kind == "output_feedback":
         nk = c.order
-        m = c.Cy.shape[0]
         Phi, G = zoh(c.Ak, np.hstack([c.Akd, c.Bk]), dt)
         Gd, Gy = G[:, :nk], G[:, nk:]
-        # state: [x, xk(k), xk(k-1), ..., xk(k-D)]
-        N = n + nk * (D + 1)
-        T = np.zeros((N, N))
-        xk = lambda j: slice(n + nk * j, n + nk * (j + 1))  # noqa: E731
-        T[:n, :n] = Ad
-        T[:n, xk(D)] = lam * Bd @ c.Ck
-        T[xk(0), :n] = Gy @ c.Cy
-        T[xk(0), xk(0)] += Phi
-        T[xk(0), xk(D)] += Gd
-        for j in range(1, D + 1):
-            T[xk(j), xk(j - 1)] = np.eye(nk)
-        del m
+        if np.any(c.Akd):  # state [x, xk(k), xk(k-1), ..., xk(k-D)]
+            N = n + nk * (D + 1)
+            T = np.zeros((N, N))
+            xk = lambda j: slice(n + nk * j, n + nk * (j + 1))  # noqa: E731
+            T[:n, :n] = Ad
+            T[:n, xk(D)] = lam * Bd @ c.Ck
+            T[xk(0), :n] = Gy @ c.Cy
+            T[xk(0), xk(0)] += Phi
+            T[xk(0), xk(D)] += Gd
+            for j in range(1, D + 1):
+                T[xk(j), xk(j - 1)] = np.eye(nk)
+            return T
+        core = np.block([[Ad, np.zeros((n, nk))], [Gy @ c.Cy, Phi]])
+        ud = np.hstack([np.zeros((1, n)), c.Ck])
+        drive = np.vstack([lam * Bd, np.zeros((nk, 1))])
+    else:
+        K = c.K if c.kind == "state_feedback" else np.zeros((1, n))
+        core, ud, drive = Ad, K, lam * Bd
+    # state [z, u_d(k-1), ..., u_d(k-D)]; u applied at k is lam u_d(k - D)
+    nz = core.shape[0]
+    T = np.zeros((nz + D, nz + D))
+    T[:nz, :nz] = core
+    if D == 0:
+        T[:nz, :nz] += drive @ ud
         return T
-    K = c.K if c.kind == "state_feedback" else np.zeros((1, n))
-    N = n * (D + 1)
-    T = np.zeros((N, N))
-    T[:n, :n] = Ad
-    T[:n, n * D:n * (D + 1)] += lam * Bd @ K
-    for j in range(1, D + 1):
-        T[n * j:n * (j + 1), n * (j - 1):n * j] = np.eye(n)
+    T[:nz, nz + D - 1:nz + D] = drive
+    T[nz:nz + 1, :nz] = ud
+    for j in range(1, D):
+        T[nz + j, nz + j - 1] = 1.0
     return T

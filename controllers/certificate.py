@@ -15,7 +15,8 @@ levels evenly spaced on [lo, hi] (both ends included):
   refined frequency sweep, against the claimed gamma.
 * ``energy_to_peak``: for each z2 row and u, the peak per unit sqrt(energy) (H2 norm = Gramian)
   times sqrt(wmax), wmax = rho / gamma^2 (the disturbance energy the design assumed), against
-  the limit; worst over the grid and over delay 0 and the design delay.
+  the limit; worst over the grid and over delay 0 and the design delay. Required unless the
+  design record says ``constraints: false`` (then reported, ``required: false``).
 * ``conditioning``: cond([X I; I Y]) of the reconstruction (from the design record) below 1e9.
 * ``sampled``: exact ZOH discretisation of plant and controller at ``rate_hz`` (with the design
   delay as whole samples) has spectral radius < 1 at every level; reports the fastest
@@ -125,8 +126,11 @@ def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay:
                 peaks = np.maximum(peaks, analysis.energy_to_peak(cl, rows, rows_d, tau) * math.sqrt(wmax))
     else:
         peaks[:] = np.inf
+    within = bool(np.all(peaks <= limits * (1 + 1e-6)))
+    required = bool(design.get("constraints", True))  # a design without the constraint LMIs claims no limits
     checks["energy_to_peak"] = {
-        "passed": bool(np.all(peaks <= limits * (1 + 1e-6))), "rho": rho, "wmax": wmax, "gamma_used": g_energy,
+        "passed": within or not required, "within_limits": within, "required": required,
+        "rho": rho, "wmax": wmax, "gamma_used": g_energy,
         "rows": [{"name": nme, "peak": float(p), "limit": float(lim), "ratio": float(p / lim)}
                  for nme, p, lim in zip(names, peaks, limits)]}
 

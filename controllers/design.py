@@ -26,7 +26,8 @@ from testbed.errors import TestbedError
 from testbed.plant import LinearPlant
 
 DESIGNS = ("cor1", "thm1", "sf")
-#: "unconstrained problem is degenerate" when gamma_opt falls below this fraction of the passive norm.
+#: "unconstrained problem is degenerate" when gamma_opt falls below this fraction of the passive norm
+#: (or when gamma halves as the bound on the LMI variables grows a hundredfold).
 DEGENERATE = 1e-3
 
 
@@ -155,7 +156,17 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
     info["eps1"] = eps
     passive = analysis.hinf_norm(plant.A, plant.B1, plant.C1)[1]
     info["passive_hinf"] = passive
-    degenerate = not constraints and gamma_opt < DEGENERATE * passive
+    degenerate = False
+    if not constraints and design != "sf":
+        # Not attained if gamma keeps falling as the bound on X, Y grows (DESIGN.md section 3):
+        # two solves, bounds 1e3 and 1e5; an attained optimum barely moves between them.
+        solve_b = (lambda b: pmin.solve(eps, bound=b))  # noqa: E731
+        g3, g5 = solve_b(1e3), solve_b(1e5)
+        info["iterations"] += g3.iterations + g5.iterations
+        info["degeneracy_test"] = {"gamma_bound_1e3": math.sqrt(g3.g) if g3.ok else None,
+                                   "gamma_bound_1e5": math.sqrt(g5.g) if g5.ok else None}
+        degenerate = (gamma_opt < DEGENERATE * passive
+                      or (g3.ok and g5.ok and math.sqrt(g5.g) < 0.5 * math.sqrt(g3.g)))
     if degenerate:
         info["infimum"] = ("without the constraint LMIs the infimum of gamma is 0 and is not attained "
                            f"(solver reached {gamma_opt:.3g}); the returned controller meets the target gamma")
