@@ -216,7 +216,10 @@ def read_recording(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]
 
 
 def spawn_viewer(path: str | Path) -> subprocess.Popen | None:
-    """Open the Rerun viewer on a written recording (a separate process); None if it cannot start."""
+    """Open the Rerun viewer on a written recording (a separate process); None if it cannot start
+    (no display on Linux, or no viewer)."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return None
     try:
         return subprocess.Popen([sys.executable, "-m", "rerun", str(path)], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, start_new_session=True)

@@ -377,7 +377,8 @@ def run_scenario(sc: Scenario, out: str | Path = "runs", record: bool = False, s
     if spawn and (final / "recording.rrd").is_file():
         from testbed.recording import spawn_viewer
 
-        spawn_viewer(final / "recording.rrd")
+        if spawn_viewer(final / "recording.rrd") is None and log:
+            log(f"cannot open a viewer here (no display); view it elsewhere with: rerun {final / 'recording.rrd'}")
     return RunResult(name=name, folder=final, ok=True, metrics=metrics, series=runs)
 
 

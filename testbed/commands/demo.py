@@ -100,4 +100,6 @@ def run(args) -> None:
     if args.spawn and data["recording"]:
         from testbed.recording import spawn_viewer
 
-        spawn_viewer(data["recording"])
+        if spawn_viewer(data["recording"]) is None:
+            print(f"cannot open a viewer here (no display); view it elsewhere with: rerun {data['recording']}",
+                  file=sys.stderr)

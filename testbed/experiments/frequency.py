@@ -109,6 +109,7 @@ def compute(target: str, out: str | Path, measured: bool = True, f_measured: np.
     f = np.logspace(np.log10(0.3), np.log10(30.0), 300)
     f_meas = np.geomspace(0.8, 20.0, 10) if f_measured is None else np.asarray(f_measured, dtype=float)
     curves, rows = {}, []
+    body_hz = None
     for label, name, dva in members:
         sc = load_scenario(name).with_overrides({"vehicle.dva": dva})
         vehicle = vehicle_of(sc)
@@ -117,6 +118,9 @@ def compute(target: str, out: str | Path, measured: bool = True, f_measured: np.
         lam, delay = 1.0 - sc["actuator.thrust_loss"], sc["actuator.delay"]
         lin = linear_gains(lin_plant, ctrl, lam, delay, f)
         curves[f"{label} (linear)"] = lin
+        if body_hz is None:  # the passive car's body mode: the slowest mode of the plant
+            body_hz = float(np.min(np.abs(np.linalg.eigvals(lin_plant.A).imag)[
+                np.abs(np.linalg.eigvals(lin_plant.A).imag) > 0]) / (2 * np.pi))
         lin_at = linear_gains(quarter_car(vehicle, dva=dva, measured=sc["vehicle.measured"]), ctrl, lam, delay, f_meas)
         if measured:
             if log:
@@ -125,7 +129,9 @@ def compute(target: str, out: str | Path, measured: bool = True, f_measured: np.
             curves[f"{label} (physics, measured)"] = meas
         for sig, gains in lin.items():
             k = int(np.argmax(gains))
-            row = {"curve": label, "signal": sig, "peak_gain": float(gains[k]), "peak_hz": float(f[k])}
+            row = {"curve": label, "signal": sig, "peak_gain": float(gains[k]), "peak_hz": float(f[k]),
+                   "gain_at_body_mode": float(linear_gains(lin_plant, ctrl, lam, delay, np.array([body_hz]),
+                                                           (sig,))[sig][0])}
             if measured and sig in meas:
                 dev = np.abs(meas[sig] - lin_at[sig]) / lin_at[sig]
                 row["max_rel_dev_physics"] = float(np.max(dev))
@@ -138,7 +144,7 @@ def compute(target: str, out: str | Path, measured: bool = True, f_measured: np.
                               units=UNITS)
     if measured:
         png = _overlay(folder / f"frequency_{target}.png", f, f_meas, curves, title)
-    return {"target": target, "title": title, "rows": rows, "plot": str(png),
+    return {"target": target, "title": title, "rows": rows, "plot": str(png), "body_mode_hz": body_hz,
             "f_measured": f_meas.tolist(), "amplitude_m": AMPLITUDE}
 
 
@@ -172,8 +178,9 @@ def _overlay(path, f, f_meas, curves, title):
 
 def render(data: dict) -> str:
     has = any("max_rel_dev_physics" in r for r in data["rows"])
-    header = ["curve", "signal", "peak gain", "at Hz"] + (["physics vs linear (max rel)", "worst at Hz"] if has else [])
-    body = [[r["curve"], r["signal"], r["peak_gain"], r["peak_hz"]]
+    header = ["curve", "signal", "peak gain", "at Hz", f"gain at {data['body_mode_hz']:.2f} Hz"] + (
+        ["physics vs linear (max rel)", "worst at Hz"] if has else [])
+    body = [[r["curve"], r["signal"], r["peak_gain"], r["peak_hz"], r["gain_at_body_mode"]]
             + ([r.get("max_rel_dev_physics"), r.get("worst_hz")] if has else []) for r in data["rows"]]
     return table(body, header, title=f"{data['title']}: gains from road height (linear model)") + \
         f"\nplot: {data['plot']}"
