@@ -117,12 +117,12 @@ def cached_design(plant: LinearPlant, vehicle: Vehicle, options: dict[str, Any],
                   log=None) -> Controller:
     """Synthesise ``options`` for ``plant``, or load the earlier result from the cache.
 
-    The cache key hashes the design options, the vehicle's parameters, the variant and
-    the measured outputs; a cached file is re-read through :func:`controllers.law.load_controller`.
+    The cache key hashes the design options, the vehicle's parameters, the variant, the
+    measured outputs and the synthesis code (so an updated design method designs again); a cached file is re-read through :func:`controllers.law.load_controller`.
     A design that fails raises TestbedError and is not cached.
     """
     key_data = {"options": options, "vehicle": vehicle.to_dict(), "dva": dva, "measured": measured,
-                "format": 1}
+                "format": 1, "code": _controllers_digest()}
     key = hashlib.sha256(json.dumps(key_data, sort_keys=True).encode()).hexdigest()[:16]
     path = cache_dir() / "controllers" / f"{options['method']}-{key}.json"
     if path.is_file():
@@ -154,6 +154,16 @@ def cached_design(plant: LinearPlant, vehicle: Vehicle, options: dict[str, Any],
     except (OSError, TestbedError):
         pass  # an unwritable cache only costs a re-design next time
     return ctrl
+
+
+def _controllers_digest() -> str:
+    """Hash of the synthesis code (controllers/*.py): a changed design method invalidates the cache."""
+    import controllers
+
+    h = hashlib.sha256()
+    for path in sorted(Path(controllers.__file__).parent.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def controller_of(sc: Scenario, vehicle: Vehicle, plant: LinearPlant, log=None) -> Controller:

@@ -86,3 +86,18 @@ def test_demo_refuses_a_non_positive_duration(capsys):
 
     assert main(["demo", "--duration", "0"]) == 2
     assert "--duration" in capsys.readouterr().err
+
+
+def test_changed_synthesis_code_invalidates_the_cache(tmp_path, monkeypatch, vehicle):
+    import controllers.design
+
+    calls = []
+    monkeypatch.setattr(controllers.design, "design", _fake_design(calls))
+    monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path))
+    plant = quarter_car(vehicle)
+    opts = {"method": "sf", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
+            "rate_hz": 1000.0, "options": {}}
+    runner.cached_design(plant, vehicle, opts, True, "deflections")
+    monkeypatch.setattr(runner, "_controllers_digest", lambda: "another version")
+    runner.cached_design(plant, vehicle, opts, True, "deflections")
+    assert len(calls) == 2
