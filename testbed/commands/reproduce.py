@@ -22,6 +22,7 @@ TARGETS = {
     "fig10": "testbed.experiments.frequency:run_fig10",
     "table3": "testbed.experiments.paper_runs:run_table3",
     "table4": "testbed.experiments.paper_runs:run_table4",
+    "gamma": "testbed.experiments.gamma:run",
 }
 
 
