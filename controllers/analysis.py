@@ -122,8 +122,12 @@ def delay_margin(cl: Loop) -> float:
 
     The delay-free loop must be stable (caller checks). Rank-one delayed part (no Akd): the
     crossings |L(jw)| = 1 of ``L(s) = U (sI - A0)^-1 b`` are the imaginary eigenvalues of one
-    Hamiltonian, ``tau = arg L(jw) mod 2 pi / w``. General: Chen-Gu-Nett (1995) quadratic
-    eigenvalue problem for z = exp(-jw tau) on the unit circle.
+    Hamiltonian, ``tau = arg L(jw) mod 2 pi / w``. General (Akd): a root of
+    ``det(sI - A0 - z A1) = 0`` reaches ``s = jw`` with ``z = exp(-jw tau)`` on the unit circle, so
+    the crossings are the phases theta in [0, pi] at which ``A0 + exp(j theta) A1`` gains or loses
+    a right-half-plane eigenvalue: a 361-point (0.5 degree) sweep of theta counts them and bisection pins each
+    to machine precision (Chen-Gu-Nett's exact Kronecker test, :func:`delay_margin_kronecker`,
+    agrees and serves as its cross-check, but costs 0.1-0.5 s per fault level).
     """
     A0, A1 = cl.A0, cl.A1
     if not np.any(A1):
@@ -132,7 +136,7 @@ def delay_margin(cl: Loop) -> float:
     if s.size < 2 or s[1] <= 1e-12 * s[0]:
         b, c = U[:, :1] * s[0], Vt[:1]
         return _delay_margin_rank_one(A0, b, c)
-    return _delay_margin_general(A0, A1)
+    return _delay_margin_phase_sweep(A0, A1)
 
 
 def _delay_margin_rank_one(A0, b, c) -> float:
@@ -151,7 +155,41 @@ def _delay_margin_rank_one(A0, b, c) -> float:
     return float(best)
 
 
-def _delay_margin_general(A0, A1) -> float:
+def _rhp_count(A0, A1, theta: np.ndarray) -> np.ndarray:
+    M = A0[None] + np.exp(1j * theta)[:, None, None] * A1[None]
+    return np.sum(np.linalg.eigvals(M).real > 0, axis=1)
+
+
+def _delay_margin_phase_sweep(A0, A1, points: int = 361) -> float:
+    theta = np.linspace(0.0, np.pi, points)
+    count = _rhp_count(A0, A1, theta)
+    best = np.inf
+    for k in np.nonzero(np.diff(count))[0]:
+        a, b = theta[k], theta[k + 1]
+        for _ in range(12):  # multisection on the count: 16 sub-intervals per step, to ~1e-16 rad
+            sub = np.linspace(a, b, 17)
+            change = np.nonzero(np.diff(_rhp_count(A0, A1, sub)))[0]
+            if change.size == 0:
+                break
+            a, b = sub[change[0]], sub[change[0] + 1]
+        th = 0.5 * (a + b)
+        ev = np.linalg.eigvals(A0 + np.exp(1j * th) * A1)
+        s = ev[np.argmin(np.abs(ev.real))]
+        w = s.imag
+        if abs(w) < 1e-12:
+            continue
+        # z = exp(j theta) = exp(-j w tau); for w < 0 the conjugate root crosses at -w with phase -theta
+        tau = np.mod(-th, 2 * np.pi) / w if w > 0 else np.mod(th, 2 * np.pi) / -w
+        best = min(best, tau)
+    return float(best)
+
+
+def delay_margin_kronecker(cl: Loop) -> float:
+    """Chen-Gu-Nett (1995) exact delay margin by a quadratic eigenvalue problem of size 2 n^2."""
+    return _delay_margin_kronecker(cl.A0, cl.A1)
+
+
+def _delay_margin_kronecker(A0, A1) -> float:
     n = A0.shape[0]
     I = np.eye(n)
     P2, P1, P0 = np.kron(A1, I), np.kron(A0, I) + np.kron(I, A0), np.kron(I, A1)
@@ -177,14 +215,17 @@ def _delay_margin_general(A0, A1) -> float:
     return float(best)
 
 
-def _freq_response(cl: Loop, C0, C1d, tau: float, w: np.ndarray) -> np.ndarray:
-    """|G(jw)| for the delay system w -> (C0 + C1d e^{-jw tau}) xbar, batched over w (SISO input)."""
+def _state_response(cl: Loop, tau: float, w: np.ndarray):
+    """xbar(jw) per unit w and the delay factor e^{-jw tau}, batched over w: shapes (N, n), (N,)."""
     n = cl.A0.shape[0]
     e = np.exp(-1j * w * tau)
     M = 1j * w[:, None, None] * np.eye(n) - cl.A0[None] - e[:, None, None] * cl.A1[None]
-    X = np.linalg.solve(M, np.broadcast_to(cl.Bw, (w.size, n, 1)))
-    Cw = C0[None] + e[:, None, None] * C1d[None]
-    return np.abs((Cw @ X)[:, :, 0])
+    return np.linalg.solve(M, np.broadcast_to(cl.Bw, (w.size, n, 1)))[:, :, 0], e
+
+
+def _outputs(X, e, C0, Cd) -> np.ndarray:
+    """|(C0 + e Cd) xbar| for every frequency and output row: shape (N, rows)."""
+    return np.abs(X @ C0.T + e[:, None] * (X @ Cd.T))
 
 
 def _grid(cl: Loop) -> np.ndarray:
@@ -192,38 +233,49 @@ def _grid(cl: Loop) -> np.ndarray:
     return np.logspace(-3, np.log10(fast) + 2, 6000)
 
 
-def delay_hinf_norm(cl: Loop, tau: float) -> tuple[float, float]:
+def delay_hinf_norm(cl: Loop, tau: float, X=None, e=None, w=None) -> tuple[float, float]:
     """Peak gain w -> z1 of the delay system at ``tau``: dense log sweep, then local refinement.
 
     Valid only if the loop is stable at ``tau`` (caller checks with :func:`delay_margin`).
+    ``X, e, w`` may pass a response already computed by :func:`_state_response` on ``w``.
     Returns (norm, peak frequency rad/s).
     """
-    w = _grid(cl)
-    g = _freq_response(cl, cl.C0, cl.C1d, tau, w)[:, 0]
+    if X is None:
+        w = _grid(cl)
+        X, e = _state_response(cl, tau, w)
+    g = _outputs(X, e, cl.C0, cl.C1d)[:, 0]
     k = int(np.argmax(g))
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
-    res = scipy.optimize.minimize_scalar(
-        lambda x: -_freq_response(cl, cl.C0, cl.C1d, tau, np.array([x]))[0, 0],
-        bounds=(lo, hi), method="bounded", options={"xatol": 1e-10 * hi})
+
+    def neg_gain(x: float) -> float:
+        Xi, ei = _state_response(cl, tau, np.array([x]))
+        return -_outputs(Xi, ei, cl.C0, cl.C1d)[0, 0]
+
+    res = scipy.optimize.minimize_scalar(neg_gain, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10 * hi})
     if -res.fun > g[k]:
         return float(-res.fun), float(res.x)
     return float(g[k]), float(w[k])
 
 
-def energy_to_peak(cl: Loop, rows: np.ndarray, rows_d: np.ndarray, tau: float = 0.0) -> np.ndarray:
+def energy_to_peak(cl: Loop, rows: np.ndarray, rows_d: np.ndarray, tau: float = 0.0, X=None, e=None,
+                   w=None) -> np.ndarray:
     """sup_t |r_i(t)| per unit sqrt(disturbance energy) for outputs ``rows xbar + rows_d xbar(t - tau)``.
 
     For one disturbance input this is the H2 norm of each output (Cauchy-Schwarz, attained):
     ``sqrt(c Wc c^T)`` with the controllability Gramian Wc of the delay-free loop (tau = 0), or
-    ``sqrt((1/pi) int_0^inf |G(jw)|^2 dw)`` by a dense sweep for tau > 0.
+    ``sqrt((1/pi) int_0^inf |G(jw)|^2 dw)`` by a dense sweep for tau > 0 (``X, e, w`` as above;
+    the grid must start near 0: the response below 1e-3 rad/s is taken as flat).
     """
     if tau == 0.0:
         W = scipy.linalg.solve_continuous_lyapunov(cl.A, -cl.Bw @ cl.Bw.T)
         Cr = rows + rows_d
         return np.sqrt(np.clip(np.einsum("ij,jk,ik->i", Cr, W, Cr), 0.0, None))
-    w = np.concatenate([[0.0], _grid(cl)])
-    G = _freq_response(cl, rows, rows_d, tau, w)
-    return np.sqrt(np.trapezoid(G ** 2, w, axis=0) / np.pi)
+    if X is None:
+        w = _grid(cl)
+        X, e = _state_response(cl, tau, w)
+    G = _outputs(X, e, rows, rows_d)
+    head = G[0] ** 2 * w[0]  # [0, w0]: flat continuation
+    return np.sqrt((np.trapezoid(G ** 2, w, axis=0) + head) / np.pi)
 
 
 def sampled_loop(plant: LinearPlant, c: Controller, lam: float, dt: float, delay_steps: int = 0) -> np.ndarray:
@@ -233,13 +285,23 @@ def sampled_loop(plant: LinearPlant, c: Controller, lam: float, dt: float, delay
     applies ``lam u_d`` computed ``delay_steps`` = D samples earlier. The delay line holds the
     scalar u_d (or, with a non-zero Akd, the controller state).
     """
+    return sampled_loops(plant, c, [lam], dt, delay_steps)[0]
+
+
+def sampled_loops(plant: LinearPlant, c: Controller, lams, dt: float, delay_steps: int = 0) -> list[np.ndarray]:
+    """:func:`sampled_loop` for several fault levels (one pair of matrix exponentials)."""
     from testbed.linsim import zoh
 
-    n, D = plant.n, delay_steps
     Ad, Bd = zoh(plant.A, plant.B2, dt)
+    ctrl = zoh(c.Ak, np.hstack([c.Akd, c.Bk]), dt) if c.kind == "output_feedback" else None
+    return [_sampled(plant, c, lam, Ad, Bd, ctrl, delay_steps) for lam in lams]
+
+
+def _sampled(plant, c, lam, Ad, Bd, ctrl, D):
+    n = plant.n
     if c.kind == "output_feedback":
         nk = c.order
-        Phi, G = zoh(c.Ak, np.hstack([c.Akd, c.Bk]), dt)
+        Phi, G = ctrl
         Gd, Gy = G[:, :nk], G[:, nk:]
         if np.any(c.Akd):  # state [x, xk(k), xk(k-1), ..., xk(k-D)]
             N = n + nk * (D + 1)

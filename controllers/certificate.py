@@ -104,7 +104,10 @@ def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay:
     if delay > 0:
         delays.append(delay)
         ok_delay = checks["delay_margin"]["passed"]
-        dn = [analysis.delay_hinf_norm(cl, delay)[0] if ok_delay else np.inf for cl in loops]
+        responses = [(analysis._grid(cl),) for cl in loops] if ok_delay else []
+        responses = [(w, *analysis._state_response(cl, delay, w)) for cl, (w,) in zip(loops, responses)]
+        dn = ([analysis.delay_hinf_norm(cl, delay, X=X, e=e, w=w)[0] for cl, (w, X, e) in zip(loops, responses)]
+              if ok_delay else [np.inf] * len(loops))
         k = int(np.argmax(dn))
         checks["hinf_delay"] = {"passed": bool(ok_delay and (claimed is None or dn[k] <= claimed * (1 + 1e-4))),
                                 "worst_norm": float(dn[k]), "at_lambda": float(lams[k]), "delay_s": delay,
@@ -120,10 +123,12 @@ def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay:
             if tau > 0 and not checks["delay_margin"]["passed"]:
                 peaks[:] = np.inf
                 break
-            for cl in loops:
+            for i, cl in enumerate(loops):
                 rows = np.vstack([cl.E0, np.zeros_like(cl.U1)])
                 rows_d = np.vstack([cl.E1, cl.U1])
-                peaks = np.maximum(peaks, analysis.energy_to_peak(cl, rows, rows_d, tau) * math.sqrt(wmax))
+                w, X, e = responses[i] if tau > 0 else (None, None, None)
+                peaks = np.maximum(peaks, analysis.energy_to_peak(cl, rows, rows_d, tau, X=X, e=e, w=w)
+                                   * math.sqrt(wmax))
     else:
         peaks[:] = np.inf
     within = bool(np.all(peaks <= limits * (1 + 1e-6)))
@@ -141,8 +146,8 @@ def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay:
 
     dt = 1.0 / rate_hz
     steps = int(round(delay / dt))
-    rad = max(float(np.max(np.abs(np.linalg.eigvals(analysis.sampled_loop(plant, controller, lam, dt, s)))))
-              for lam in lams for s in sorted({0, steps}))
+    rad = max(float(np.max(np.abs(np.linalg.eigvals(T))))
+              for s in sorted({0, steps}) for T in analysis.sampled_loops(plant, controller, lams, dt, s))
     fastest = float(np.max(np.abs(np.linalg.eigvals(controller.Ak)))) if controller.order else 0.0
     fastest_cl = max(float(np.max(np.abs(np.linalg.eigvals(cl.A)))) for cl in loops)
     checks["sampled"] = {"passed": bool(rad < 1.0), "rate_hz": rate_hz, "delay_steps": steps,

@@ -199,3 +199,10 @@ def test_cli_verify_fails_a_destabilising_hand_written_controller(tmp_path, vehi
     path.write_text(json.dumps({"kind": "state_feedback", "states": states, "K": [list(paper.K_FINITE)]}))
     assert main(["verify", str(path), "--lambda", "0.4:1"]) == 1  # the printed sign, u = +K x: unstable
     assert "FAILED" in capsys.readouterr().out
+
+
+def test_thm1_delay_margin_phase_sweep_agrees_with_kronecker_test(thm1, plant):
+    # Akd != 0: the certificate's phase sweep against Chen-Gu-Nett's exact Kronecker eigenproblem
+    for lam in LAM:
+        cl = analysis.closed_loop(plant, thm1.controller, lam)
+        assert analysis.delay_margin(cl) == pytest.approx(analysis.delay_margin_kronecker(cl), rel=1e-6)
