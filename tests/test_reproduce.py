@@ -96,3 +96,11 @@ def test_table3_claims_are_checked_on_our_numbers(table3):
     acc = {r["controller"]: r["rms"] for r in table3["rows"] if r["quantity"] == "body_acc"}
     text = "output feedback I lowers the RMS body acceleration below the passive car"
     assert claims[text] == (acc["cor1"] < acc["passive"])
+
+
+def test_reproduce_uses_the_vehicle_file_it_is_given(tmp_path, vehicle):
+    car = tmp_path / "soft.toml"
+    car.write_text(vehicle.replace(ks=30000.0).to_toml())
+    default = frequency.compute("fig3", tmp_path / "a", measured=False)
+    soft = frequency.compute("fig3", tmp_path / "b", measured=False, vehicle_file=str(car))
+    assert soft["body_mode_hz"] < default["body_mode_hz"]  # a softer spring lowers the body mode

@@ -104,14 +104,17 @@ def measured_gains(sc, ctrl, dva: bool, f: np.ndarray, settle: float = 2.5, peri
 
 
 def compute(target: str, out: str | Path, measured: bool = True, f_measured: np.ndarray | None = None,
-            log=None) -> dict:
+            log=None, vehicle_file: str | None = None) -> dict:
     title, members = TARGETS[target]
     f = np.logspace(np.log10(0.3), np.log10(30.0), 300)
     f_meas = np.geomspace(0.8, 20.0, 10) if f_measured is None else np.asarray(f_measured, dtype=float)
     curves, rows = {}, []
     body_hz = None
     for label, name, dva in members:
-        sc = load_scenario(name).with_overrides({"vehicle.dva": dva})
+        overrides = {"vehicle.dva": dva}
+        if vehicle_file is not None:
+            overrides["vehicle.file"] = str(Path(vehicle_file).resolve())
+        sc = load_scenario(name).with_overrides(overrides)
         vehicle = vehicle_of(sc)
         lin_plant = plant_of(sc, vehicle)
         ctrl = controller_of(sc, vehicle, lin_plant, log)
@@ -189,7 +192,7 @@ def render(data: dict) -> str:
 def _runner(target):
     def run(args):
         data = compute(target, getattr(args, "out", None) or "runs/reproduce",
-                       log=lambda msg: print(msg, file=sys.stderr))
+                       log=lambda msg: print(msg, file=sys.stderr), vehicle_file=getattr(args, "vehicle", None))
         return data, render
     return run
 

@@ -52,11 +52,13 @@ _QUANTITIES = ("body_acc", "susp_defl", "dynamic_tyre_load", "bearing_force", "u
 
 
 def run_group(target: str, out: str | Path, plant: str | None = None, duration: float | None = None,
-              record: bool = False, log=None) -> dict:
-    """Run one target's scenarios; return the data for :func:`render`."""
+              record: bool = False, log=None, vehicle_file: str | None = None) -> dict:
+    """Run one target's scenarios (optionally on another ``vehicle_file``); return the data for :func:`render`."""
     title, members = GROUPS[target]
     folder = Path(out) / target
     overrides = {k: v for k, v in (("plant", plant), ("duration", duration)) if v is not None}
+    if vehicle_file is not None:
+        overrides["vehicle.file"] = str(Path(vehicle_file).resolve())
     scenarios = [load_scenario(name).with_overrides(overrides) for _, name, _ in members]
     results = run_many(scenarios, folder, record=record, log=log)
     failed = [r for r in results if not r.ok]
@@ -182,7 +184,8 @@ def render(data: dict) -> str:
 def _runner(target):
     def run(args):
         out = getattr(args, "out", None) or "runs/reproduce"
-        data = run_group(target, out, log=lambda msg: print(msg, file=sys.stderr))
+        data = run_group(target, out, log=lambda msg: print(msg, file=sys.stderr),
+                         vehicle_file=getattr(args, "vehicle", None))
         return data, render
     run.__name__ = f"run_{target}"
     return run
