@@ -186,3 +186,13 @@ def test_cli_failed_run_exits_1_and_others_still_run(tmp_path, capsys):
 def test_shipped_scenario_runs_by_name(tmp_path):
     sc = load_scenario("bump_passive").with_overrides({"duration": 0.5, "plant": "linear", "outputs.plots": False})
     assert run_scenario(sc, tmp_path).folder.name == "bump_passive"
+
+
+def test_cli_spawn_without_a_display_still_records_and_says_so(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    path = _scenario_file(tmp_path, 'duration = 0.3\nplant = "linear"\n[outputs]\nplots = false\n')
+    assert main(["run", path, "--out", str(tmp_path / "o"), "--spawn"]) == 0
+    assert (tmp_path / "o" / "case" / "recording.rrd").is_file()  # --spawn implies --record
+    assert "no display" in capsys.readouterr().err
