@@ -31,7 +31,7 @@ def solve(problem: cp.Problem) -> tuple[bool, int, str]:
             warnings.simplefilter("ignore", UserWarning)
             problem.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
     except cp.error.SolverError as exc:  # Clarabel InsufficientProgress and friends
-        return False, _iters(problem), f"solver error: {str(exc).splitlines()[0]}"
+        return False, 0, f"solver error: {str(exc).splitlines()[0]}"  # cvxpy keeps no stats then
     ok = problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
     return ok, _iters(problem), str(problem.status)
 

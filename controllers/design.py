@@ -52,8 +52,8 @@ def versions() -> dict[str, str]:
     return out
 
 
-def _search_eps(solve_at, eps_max: float, coarse: int, golden: int) -> tuple[float, Any, list]:
-    """Minimise gamma over log(eps) on [1e-3, 0.95] eps_max: coarse grid, then golden section.
+def _search_eps(solve_at, eps_max: float, coarse: int, golden: int, low: float = 1e-3) -> tuple[float, Any, list]:
+    """Minimise gamma over log(eps) on [low, 0.95] eps_max: coarse grid, then golden section.
 
     gamma(eps) is unimodal in every case seen (README); the coarse grid brackets the minimum
     and the golden section refines the bracket by 0.618 per solve. Every solve is recorded.
@@ -63,14 +63,16 @@ def _search_eps(solve_at, eps_max: float, coarse: int, golden: int) -> tuple[flo
 
     def f(log_eps: float) -> float:
         eps = math.exp(log_eps)
+        t = time.perf_counter()
         r = solve_at(eps)
         history.append({"eps": eps, "gamma": math.sqrt(r.g) if r.ok else None, "status": r.status,
-                        "iterations": r.iterations, "lmi_residual": r.lmi_max_eig})
+                        "iterations": r.iterations, "lmi_residual": r.lmi_max_eig,
+                        "seconds": time.perf_counter() - t})
         if r.ok and r.g < best["g"]:
             best.update(g=r.g, eps=eps, sdp=r)
         return r.g if r.ok else np.inf
 
-    grid = np.linspace(math.log(eps_max * 1e-3), math.log(eps_max * 0.95), coarse)
+    grid = np.linspace(math.log(eps_max * low), math.log(eps_max * 0.95), coarse)
     vals = [f(x) for x in grid]
     if np.isfinite(min(vals)):
         k = int(np.argmin(vals))
@@ -114,8 +116,8 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
         raise TestbedError(f"design {design!r} is delay-free; use design 'thm1' for delay {delay} s", "delay")
     if design == "thm1" and not delay > 0:
         raise TestbedError("design 'thm1' needs a delay bound > 0 s (use 'cor1' without delay)", "delay")
-    if coarse is None:  # thm1's feasible eps window is narrower (README): a finer first grid
-        coarse = 6 if design == "thm1" else 4
+    if coarse is None:  # thm1's feasible eps window is narrower (docs/synthesis.md): a finer first grid
+        coarse = 5 if design == "thm1" else 4
     t0 = time.perf_counter()
     sp = scale(plant)
     options = {"design": design, "lambda_range": [lo, hi], "delay": delay, "mu": mu, "constraints": constraints,
@@ -144,7 +146,8 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
         from controllers import thm1
 
         pmin = thm1.Problem(sp, lo, hi, delay, mu, theta_r, rho, constraints, "min")
-        eps, r, history = _search_eps(pmin.solve, _eps_max(sp), coarse, golden)
+        # feasible eps seen only in about [0.05, 0.4] / D1^2 here: a grid from 1e-2 (README)
+        eps, r, history = _search_eps(pmin.solve, _eps_max(sp), coarse, golden, low=1e-2)
     info["search"] = history
     info["iterations"] = sum(h["iterations"] for h in history)
     if r is None or not r.ok:
@@ -183,7 +186,8 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
                            "gamma")
     g_target = (gamma if gamma is not None else resolve_factor * gamma_opt) ** 2
 
-    # Well-conditioned feasibility re-solve; the bound on X, Y (or Q) grows until feasible.
+    # Well-conditioned feasibility re-solve; the bound on X, Y (or Q) grows until feasible
+    # (1e2 never was for the quarter car: Y must exceed it at 1.05 gamma_opt).
     if design == "sf":
         pfix = state_feedback.Problem(sp, lo, hi, rho, constraints, "conditioned")
         solve_fix = lambda b: pfix.solve(g=g_target, bound=b)  # noqa: E731
@@ -196,7 +200,7 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
         pfix = thm1.Problem(sp, lo, hi, delay, mu, theta_r, rho, constraints, "conditioned")
         solve_fix = lambda b: pfix.solve(eps, g=g_target, bound=b)  # noqa: E731
     fix = None
-    for bound in (1e2, 1e4, 1e6):
+    for bound in (1e4, 1e6):
         fix = solve_fix(bound)
         info["iterations"] += fix.iterations
         info.setdefault("resolve", []).append({"bound": bound, "ok": fix.ok, "status": fix.status,
