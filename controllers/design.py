@@ -187,7 +187,7 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
     g_target = (gamma if gamma is not None else resolve_factor * gamma_opt) ** 2
 
     # Well-conditioned feasibility re-solve; the bound on X, Y (or Q) grows until feasible
-    # (1e2 never was for the quarter car: Y must exceed it at 1.05 gamma_opt).
+    # (the smallest feasible bound gives the best-conditioned controller).
     if design == "sf":
         pfix = state_feedback.Problem(sp, lo, hi, rho, constraints, "conditioned")
         solve_fix = lambda b: pfix.solve(g=g_target, bound=b)  # noqa: E731
@@ -200,7 +200,7 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
         pfix = thm1.Problem(sp, lo, hi, delay, mu, theta_r, rho, constraints, "conditioned")
         solve_fix = lambda b: pfix.solve(eps, g=g_target, bound=b)  # noqa: E731
     fix = None
-    for bound in (1e4, 1e6):
+    for bound in (1e2, 1e4, 1e6):
         fix = solve_fix(bound)
         info["iterations"] += fix.iterations
         info.setdefault("resolve", []).append({"bound": bound, "ok": fix.ok, "status": fix.status,
