@@ -118,8 +118,9 @@ def cached_design(plant: LinearPlant, vehicle: Vehicle, options: dict[str, Any],
     """Synthesise ``options`` for ``plant``, or load the earlier result from the cache.
 
     The cache key hashes the design options, the vehicle's parameters, the variant, the
-    measured outputs and the synthesis code (so an updated design method designs again); a cached file is re-read through :func:`controllers.law.load_controller`.
-    A design that fails raises TestbedError and is not cached.
+    measured outputs and the synthesis code (so an updated design method designs again); a
+    cached file is re-read through :func:`controllers.law.load_controller`. A design that
+    fails raises TestbedError and is not cached.
     """
     key_data = {"options": options, "vehicle": vehicle.to_dict(), "dva": dva, "measured": measured,
                 "format": 1, "code": _controllers_digest()}
@@ -132,9 +133,7 @@ def cached_design(plant: LinearPlant, vehicle: Vehicle, options: dict[str, Any],
             return ctrl
         except TestbedError:
             path.unlink(missing_ok=True)  # a stale or damaged cache entry: design again
-    # import the function from its module: `controllers.design` is shadowed by the submodule
-    # of that name once anything has imported it
-    from controllers.design import design
+    from controllers.design import design  # the function, from its module
 
     if log:
         log(f"synthesising {options['method']} (lambda in {options['lambda_range']}, delay "
@@ -143,7 +142,7 @@ def cached_design(plant: LinearPlant, vehicle: Vehicle, options: dict[str, Any],
     if options["method"] == "thm1":
         kwargs |= {"delay": options["delay"], "mu": options["mu"]}
     result = design(plant, options["method"], lambda_range=tuple(options["lambda_range"]),
-                                constraints=options["constraints"], **kwargs)
+                    constraints=options["constraints"], **kwargs)
     ctrl = result.controller
     cert = ctrl.certificate or getattr(result, "certificate", None)
     if isinstance(cert, dict) and cert.get("passed") is False:
