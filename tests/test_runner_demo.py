@@ -4,7 +4,6 @@ import json
 import types
 
 import numpy as np
-import pytest
 
 from controllers.law import Controller
 from testbed import runner
