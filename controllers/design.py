@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers import analysis, cor1, state_feedback
+from controllers import analysis, cor1, state_feedback, thm1
 from controllers._scaling import ScaledPlant, scale
 from controllers.certificate import check_delay, check_interval, verify
 from controllers.law import Controller
@@ -143,8 +143,6 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
             eps, r = 1.0, pmin.solve(1.0)
             history = [{"gamma": math.sqrt(r.g) if r.ok else None, "status": r.status, "iterations": r.iterations}]
     else:
-        from controllers import thm1
-
         pmin = thm1.Problem(sp, lo, hi, delay, mu, theta_r, rho, constraints, "min")
         # feasible eps seen only in about [0.05, 0.4] / D1^2 here: a grid from 1e-2 (README)
         eps, r, history = _search_eps(pmin.solve, _eps_max(sp), coarse, golden, low=1e-2)
@@ -195,8 +193,6 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
         pfix = cor1.Problem(sp, lo, hi, rho, constraints, "conditioned")
         solve_fix = lambda b: pfix.solve(eps, g=g_target, bound=b)  # noqa: E731
     else:
-        from controllers import thm1
-
         pfix = thm1.Problem(sp, lo, hi, delay, mu, theta_r, rho, constraints, "conditioned")
         solve_fix = lambda b: pfix.solve(eps, g=g_target, bound=b)  # noqa: E731
     fix = None
@@ -221,8 +217,6 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
             Aks, Bks, Cks, conditioning = cor1.reconstruct(sp, fix.values, lm)
             Akds = np.zeros_like(Aks)
         else:
-            from controllers import thm1
-
             Aks, Akds, Bks, Cks, conditioning = thm1.reconstruct(sp, fix.values, lm)
         Ak, Bk, Ck = sp.output_feedback_to_physical(Aks, Bks, Cks)
         ctrl = Controller(kind="output_feedback", name=name or design, states=plant.states, Ak=Ak, Akd=Akds, Bk=Bk,
