@@ -64,10 +64,11 @@ def test_npz_series_format(tmp_path):
 
 
 def test_same_scenario_and_seed_give_identical_metrics(tmp_path):
-    a = run_scenario(_iso(), tmp_path / "a").folder
-    b = run_scenario(_iso(), tmp_path / "b").folder
+    a = run_scenario(_iso(plant="both"), tmp_path / "a").folder
+    b = run_scenario(_iso(plant="both"), tmp_path / "b").folder
     assert _metrics_without_timing(a) == _metrics_without_timing(b)
-    assert (a / "series_linear.csv").read_bytes() == (b / "series_linear.csv").read_bytes()
+    for plant in ("physics", "linear"):
+        assert (a / f"series_{plant}.csv").read_bytes() == (b / f"series_{plant}.csv").read_bytes()
 
 
 def test_another_road_seed_gives_another_road(tmp_path):
