@@ -166,7 +166,7 @@ def _delay_margin_phase_sweep(A0, A1, points: int = 361) -> float:
     best = np.inf
     for k in np.nonzero(np.diff(count))[0]:
         a, b = theta[k], theta[k + 1]
-        for _ in range(12):  # multisection on the count: 16 sub-intervals per step, to ~1e-16 rad
+        for _ in range(9):  # multisection on the count: 16 sub-intervals per step, to ~1e-13 rad
             sub = np.linspace(a, b, 17)
             change = np.nonzero(np.diff(_rhp_count(A0, A1, sub)))[0]
             if change.size == 0:
@@ -230,7 +230,8 @@ def _outputs(X, e, C0, Cd) -> np.ndarray:
 
 def _grid(cl: Loop) -> np.ndarray:
     fast = max(10.0, np.max(np.abs(np.linalg.eigvals(cl.A0))), np.max(np.abs(np.linalg.eigvals(cl.A))))
-    return np.logspace(-3, np.log10(fast) + 2, 6000)
+    # four decades above the fastest pole: outputs with a 1/w roll-off (tyre force) need the tail
+    return np.logspace(-3, np.log10(fast) + 4, 3000)
 
 
 def delay_hinf_norm(cl: Loop, tau: float, X=None, e=None, w=None) -> tuple[float, float]:

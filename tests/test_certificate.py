@@ -98,7 +98,7 @@ def test_energy_to_peak_sweep_matches_gramian(vehicle):
     rows, rows_d = np.vstack([cl.E0, 0 * cl.U1]), np.vstack([cl.E1, cl.U1])
     gram = analysis.energy_to_peak(cl, rows, rows_d, 0.0)
     sweep = analysis.energy_to_peak(cl, rows, rows_d, 1e-12)
-    np.testing.assert_allclose(sweep, gram, rtol=2e-3)  # trapezoid on 6000 log-spaced frequencies
+    np.testing.assert_allclose(sweep, gram, rtol=1e-4)  # trapezoid on 3000 log-spaced frequencies, 7+ decades
 
 
 def test_certificate_fails_a_claimed_gamma_below_the_true_norm(vehicle):
