@@ -11,8 +11,8 @@ levels evenly spaced on [lo, hi] (both ends included):
   against the claimed gamma (``controller.gamma``; no claim = nothing to exceed).
 * ``delay_margin``: exact smallest destabilising delay at every level; must exceed the design
   delay (if any).
-* ``hinf_delay`` (design delay > 0): worst norm of the delay system at the design delay by a
-  refined frequency sweep, against the claimed gamma.
+* ``hinf_delay`` (design delay > 0): worst norm of the delay system at the design delay (and at
+  half of it) by a refined frequency sweep, against the claimed gamma.
 * ``energy_to_peak``: for each z2 row and u, the peak per unit sqrt(energy) (H2 norm = Gramian)
   times sqrt(wmax), wmax = rho / gamma^2 (the disturbance energy the design assumed), against
   the limit; worst over the grid and over delay 0 and the design delay. Required unless the
@@ -39,6 +39,8 @@ MIN_GRID = 61
 MAX_CONDITION = 1e9
 #: the claimed gamma may be met to this relative precision of the norm computation.
 NORM_RTOL = 1e-6
+#: the same for the delay system's norm (a refined sweep, not a bracketing algorithm).
+SWEEP_RTOL = 1e-4
 
 
 def check_interval(lambda_range) -> tuple[float, float]:
@@ -108,9 +110,11 @@ def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay:
         responses = [(w, *analysis._state_response(cl, delay, w)) for cl, (w,) in zip(loops, responses)]
         dn = ([analysis.delay_hinf_norm(cl, delay, X=X, e=e, w=w)[0] for cl, (w, X, e) in zip(loops, responses)]
               if ok_delay else [np.inf] * len(loops))
+        half = [analysis.delay_hinf_norm(cl, delay / 2)[0] if ok_delay else np.inf for cl in loops]
         k = int(np.argmax(dn))
-        checks["hinf_delay"] = {"passed": bool(ok_delay and (claimed is None or dn[k] <= claimed * (1 + 1e-4))),
-                                "worst_norm": float(dn[k]), "at_lambda": float(lams[k]), "delay_s": delay,
+        within = ok_delay and (claimed is None or max(max(dn), max(half)) <= claimed * (1 + SWEEP_RTOL))
+        checks["hinf_delay"] = {"passed": bool(within), "worst_norm": float(dn[k]), "at_lambda": float(lams[k]),
+                                "delay_s": delay, "worst_norm_half_delay": float(max(half)),
                                 "gamma_claimed": claimed, "method": "dense frequency sweep, locally refined"}
 
     g_energy = claimed if claimed is not None else max(worst, checks.get("hinf_delay", {}).get("worst_norm", 0.0))

@@ -104,6 +104,7 @@ def test_thm1_certifies_the_norm_with_the_design_delay(thm1):
     checks = thm1.certificate["checks"]
     assert thm1.certificate["passed"]
     assert checks["hinf_delay"]["delay_s"] == 0.005 and checks["hinf_delay"]["worst_norm"] <= thm1.gamma
+    assert checks["hinf_delay"]["worst_norm_half_delay"] <= thm1.gamma
     assert checks["delay_margin"]["min_margin_s"] > 0.005
     assert checks["sampled"]["delay_steps"] == 5
 
