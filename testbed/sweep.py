@@ -5,7 +5,8 @@
 
 A sweep file (format in docs/scenarios.md, "Sweep files")::
 
-    scenario = "bump_60loss_cor1"      # shipped name or path (relative to the sweep file)
+    scenario = "bump_60loss_cor1"      # shipped name or path (relative to the sweep file),
+                                       # or a list of them: the first dimension of the product
     name = "fault_x_delay"             # optional; default: the file's stem
     [set]                              # optional: fixed overrides of the base scenario
     plant = "linear"
@@ -66,17 +67,21 @@ def sweep_from_dict(data: Mapping[str, Any], source: str = "<sweep>", base_dir: 
     unknown = sorted(set(data) - set(_TOP_KEYS))
     if unknown:
         raise _error(source, f"unknown key {unknown[0]!r}; accepted: {', '.join(_TOP_KEYS)}", unknown[0])
-    if not isinstance(data.get("scenario"), str):
-        raise _error(source, "needs scenario = \"<shipped name or file>\"", "scenario")
-    ref = data["scenario"]
-    path = Path(base_dir) / ref
-    base = load_scenario(path if path.suffix == ".toml" or path.exists() else ref)
+    refs = data.get("scenario")
+    if isinstance(refs, str):
+        refs = [refs]
+    if not (isinstance(refs, list) and refs and all(isinstance(r, str) for r in refs)):
+        raise _error(source, "needs scenario = \"<shipped name or file>\" or a list of them", "scenario")
+    if len(set(refs)) != len(refs):
+        raise _error(source, "scenario lists the same scenario twice", "scenario")
+    bases = {ref: _load_base(ref, base_dir) for ref in refs}
     fixed = data.get("set", {})
-    vary = data.get("vary")
+    vary = data.get("vary", {} if len(refs) > 1 else None)
     if not isinstance(fixed, Mapping):
         raise _error(source, "[set] must be a table of scenario keys", "set")
-    if not isinstance(vary, Mapping) or not vary:
-        raise _error(source, "needs a [vary] table of scenario keys -> lists of values", "vary")
+    if not isinstance(vary, Mapping) or not (vary or len(refs) > 1):
+        raise _error(source, "needs a [vary] table of scenario keys -> lists of values (or a list of "
+                             "scenarios)", "vary")
     for key, values in vary.items():
         if not isinstance(values, list) or not values:
             raise _error(source, f"vary.{key} must be a non-empty list of values", f"vary.{key}")
@@ -90,18 +95,27 @@ def sweep_from_dict(data: Mapping[str, Any], source: str = "<sweep>", base_dir: 
         raise _error(source, f"name must be a non-empty string without '/', got {name!r}", "name")
     keys = tuple(vary)
     try:
-        base = base.with_overrides(dict(_flatten(fixed)))
+        bases = {ref: base.with_overrides(dict(_flatten(fixed))) for ref, base in bases.items()}
     except TestbedError as exc:
         raise _error(source, f"[set]: {exc}", f"set.{exc.field}") from exc
     points, scenarios = [], []
-    for combo in itertools.product(*(vary[k] for k in keys)):
-        try:
-            sc = base.with_overrides(dict(zip(keys, combo)))
-        except TestbedError as exc:
-            raise _error(source, f"[vary] combination {dict(zip(keys, combo))}: {exc}", f"vary.{exc.field}") from exc
-        points.append(tuple(combo))
-        scenarios.append(sc)
+    for ref, base in bases.items():
+        for combo in itertools.product(*(vary[k] for k in keys)):
+            try:
+                sc = base.with_overrides(dict(zip(keys, combo)))
+            except TestbedError as exc:
+                raise _error(source, f"[vary] combination {dict(zip(keys, combo))} of {ref}: {exc}",
+                             f"vary.{exc.field}") from exc
+            points.append((ref, *combo) if len(bases) > 1 else tuple(combo))
+            scenarios.append(sc)
+    if len(bases) > 1:
+        keys = ("scenario", *keys)
     return Sweep(name=name, keys=keys, points=tuple(points), scenarios=tuple(scenarios), workers=workers)
+
+
+def _load_base(ref: str, base_dir: Path | str) -> Scenario:
+    path = Path(base_dir) / ref
+    return load_scenario(path if path.suffix == ".toml" or path.exists() else ref)
 
 
 def _flatten(table: Mapping[str, Any], prefix: str = ""):
@@ -115,7 +129,13 @@ def _flatten(table: Mapping[str, Any], prefix: str = ""):
 
 
 def load_sweep(path: str | Path) -> Sweep:
+    """Read a sweep file, or a shipped sweep by name (``scenarios/sweeps/<name>.toml``)."""
     path = Path(path)
+    if not path.exists() and path.suffix == "" and path.parent == Path("."):
+        from scenarios import shipped_sweep
+
+        found = shipped_sweep(str(path))
+        path = found if found is not None else path
     try:
         data = tomllib.loads(path.read_text())
     except OSError as exc:

@@ -101,3 +101,21 @@ def test_cli_sweep_prints_the_summary_and_exits_0(tmp_path, capsys):
     assert main(["sweep", str(_spec(tmp_path)), "--out", str(tmp_path / "out"), "--workers", "2"]) == 0
     out = capsys.readouterr().out
     assert "4 ran, 0 reused, 0 failed" in out and "summary.csv" in out
+
+
+def test_a_list_of_scenarios_is_the_first_dimension(tmp_path):
+    (tmp_path / "base.toml").write_text(BASE.format(duration=0.4))
+    (tmp_path / "other.toml").write_text(BASE.format(duration=0.4) + '[controller]\ntype = "reference"\n'
+                                         'gain = "Kc"\n')
+    (tmp_path / "s.toml").write_text('scenario = ["base.toml", "other.toml"]\n[vary]\n"road.seed" = [0, 1]\n')
+    sweep = load_sweep(tmp_path / "s.toml")
+    assert sweep.keys == ("scenario", "road.seed")
+    assert sweep.points == (("base.toml", 0), ("base.toml", 1), ("other.toml", 0), ("other.toml", 1))
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=lambda label: None)["rows"]
+    assert rows[0]["body_acc_rms"] != rows[2]["body_acc_rms"]  # passive vs Kc on the same road
+
+
+def test_shipped_sweep_loads_by_name():
+    sweep = load_sweep("controller_x_fault_x_delay")
+    assert sweep.keys == ("scenario", "actuator.thrust_loss", "actuator.delay") and len(sweep.scenarios) == 27
+    assert all(sc["plant"] == "physics" for sc in sweep.scenarios)
