@@ -232,6 +232,14 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
+def _one_blas_thread() -> None:
+    """Pool initializer: one BLAS thread per worker. Our matrices are tiny, so BLAS threads
+    only contend with the other workers (measured: 1.5 x -> 2.0 x speed-up with 2 workers)."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
 def run_sweep(sweep: Sweep, out: str | Path = "runs", workers: int | None = None, record: bool = False,
               progress: Callable[[str], None] | None = None, log=None) -> dict:
     """Run every point not already finished; return ``{"folder", "rows", "ran", "skipped", "failed"}``."""
@@ -253,7 +261,7 @@ def run_sweep(sweep: Sweep, out: str | Path = "runs", workers: int | None = None
             (progress or bar.step)(f"{folder_name(i, sweep.scenarios[i])} (finished earlier)")
     if todo:
         _prepare_designs([sweep.scenarios[i] for i in todo], log)
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
             futures = {pool.submit(_run_one, sweep.scenarios[i], str(folder), folder_name(i, sweep.scenarios[i]),
                                    record): i for i in todo}
             try:
