@@ -122,7 +122,7 @@ def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), de
     sp = scale(plant)
     options = {"design": design, "lambda_range": [lo, hi], "delay": delay, "mu": mu, "constraints": constraints,
                "rho": rho, "gamma_target": gamma, "resolve_factor": resolve_factor, "rate_hz": rate_hz,
-               "plant": plant.description}
+               "plant": plant.description, "plant_options": dict(plant.options)}
     if design == "thm1":
         options["theta_r"] = theta_r
     info: dict[str, Any] = {"solver": "CLARABEL via cvxpy", "scaling": {"Tx": sp.Tx.tolist(), "Tu": sp.Tu,

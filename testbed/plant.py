@@ -16,6 +16,11 @@ tyre load (ms+mu+md) g, i.e. the wheel keeps contact); the motor-bearing dynamic
 ``ks(xs-xu)+cs(xs'-xu')+kd(xd-xu)+cd(xd'-xu')+u`` (limit Fmax; without the DVA the
 kd, cd terms are absent).
 
+Bearing force (``bearing=``): ``"paper"`` (default) adds ``+u`` as the printed ``D2 = [0 0 1]^T``;
+``"physical"`` adds ``-u``, the force the wheel actually carries from the suspension and the
+motor mount (the actuator pushes the wheel down with ``-u``), i.e. ``md xd'' + mu xu'' - kt (xg-xu)``
+with the DVA. The two differ by ``2u``; the passive car is the same either way.
+
 Measured outputs (``measured=``): ``"deflections"`` (default; the text of section 4:
 suspension, motor and tyre deflections) or ``"paper"`` (the printed
 ``Cy = diag[0 1 1 0 1 0]``: body velocity, motor and tyre deflections).
@@ -36,6 +41,9 @@ MEASURED_CHOICES = {
 }
 
 #: name -> (meaning, unit) of every state either variant can have.
+#: bearing-force reading -> coefficient of u in z2 row 3.
+BEARING_CHOICES = {"paper": 1.0, "physical": -1.0}
+
 STATE_INFO = {
     "susp_defl": ("suspension deflection xs-xu", "m"),
     "body_vel": ("sprung mass velocity xs'", "m/s"),
@@ -81,6 +89,7 @@ class LinearPlant:
     y_names: tuple[str, ...]
     signals: dict[str, Signal]
     description: str = ""
+    options: dict = dataclasses.field(default_factory=dict)  # how it was built: dva, measured, bearing
 
     @property
     def n(self) -> int:
@@ -115,8 +124,12 @@ class LinearPlant:
         return out
 
 
-def quarter_car(vehicle: Vehicle, dva: bool = True, measured: str = "deflections") -> LinearPlant:
+def quarter_car(vehicle: Vehicle, dva: bool = True, measured: str = "deflections", bearing: str = "paper") -> LinearPlant:
     """Build the paper's plant for ``vehicle`` (DVA-EV, or IWM-EV with ``dva=False``)."""
+    if bearing not in BEARING_CHOICES:
+        raise TestbedError(
+            f"unknown bearing-force reading {bearing!r}; accepted: {', '.join(BEARING_CHOICES)}", "bearing"
+        )
     if measured not in MEASURED_CHOICES:
         raise TestbedError(
             f"unknown measured-output choice {measured!r}; accepted: {', '.join(MEASURED_CHOICES)}",
@@ -160,9 +173,9 @@ def quarter_car(vehicle: Vehicle, dva: bool = True, measured: str = "deflections
 
     C1 = (f_susp / ms)[None, :]
     D1 = np.array([[1.0 / ms]])
-    bearing = -f_susp - f_mount  # ks(xs-xu)+cs(xs'-xu')+kd(xd-xu)+cd(xd'-xu'), plus u
-    C2 = np.vstack([np.eye(n)[zs], -f_tyre, bearing]) + 0.0  # + 0.0: no "-0" in JSON
-    D2 = np.array([[0.0], [0.0], [1.0]])
+    f_bearing = -f_susp - f_mount  # ks(xs-xu)+cs(xs'-xu')+kd(xd-xu)+cd(xd'-xu'), plus or minus u
+    C2 = np.vstack([np.eye(n)[zs], -f_tyre, f_bearing]) + 0.0  # + 0.0: no "-0" in JSON
+    D2 = np.array([[0.0], [0.0], [BEARING_CHOICES[bearing]]])
     z2_limits = np.array([v.limits.zmax, v.static_tyre_load(dva), v.limits.Fmax])
 
     y_names = tuple(s for s in MEASURED_CHOICES[measured] if s in i)
@@ -174,7 +187,7 @@ def quarter_car(vehicle: Vehicle, dva: bool = True, measured: str = "deflections
         "dynamic_tyre_load": Signal(
             "dynamic_tyre_load", f_tyre, 0.0, "N", "tyre force minus static load, + = compression"
         ),
-        "bearing_force": Signal("bearing_force", C2[2], 1.0, "N", "motor-bearing dynamic force"),
+        "bearing_force": Signal("bearing_force", C2[2], float(D2[2, 0]), "N", "motor-bearing dynamic force"),
         "tyre_defl": Signal("tyre_defl", np.eye(n)[zt], 0.0, "m", "tyre deflection xu-xg"),
         "u": Signal("u", np.zeros(n), 1.0, "N", "applied actuator force"),
     }
@@ -185,5 +198,6 @@ def quarter_car(vehicle: Vehicle, dva: bool = True, measured: str = "deflections
         umax=v.limits.umax, states=states,
         z2_names=("susp_defl", "tyre_force_dyn", "bearing_force"), y_names=y_names,
         signals=signals,
-        description=f"{v.name} quarter car, {'DVA-EV' if dva else 'IWM-EV'}, measured={measured}",
+        description=f"{v.name} quarter car, {'DVA-EV' if dva else 'IWM-EV'}, measured={measured}, bearing={bearing}",
+        options={"dva": dva, "measured": measured, "bearing": bearing},
     )

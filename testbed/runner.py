@@ -79,7 +79,7 @@ def vehicle_of(sc: Scenario) -> Vehicle:
 
 
 def plant_of(sc: Scenario, vehicle: Vehicle) -> LinearPlant:
-    return quarter_car(vehicle, dva=sc["vehicle.dva"], measured=sc["vehicle.measured"])
+    return quarter_car(vehicle, dva=sc["vehicle.dva"], measured=sc["vehicle.measured"], bearing=sc["vehicle.bearing"])
 
 
 def road_of(sc: Scenario) -> RoadProfile:
@@ -113,17 +113,16 @@ def design_options(sc: Scenario) -> dict[str, Any]:
             "options": dict(sc["controller.options"] or {})}
 
 
-def cached_design(plant: LinearPlant, vehicle: Vehicle, options: dict[str, Any], dva: bool, measured: str,
-                  log=None) -> Controller:
+def cached_design(plant: LinearPlant, vehicle: Vehicle, options: dict[str, Any], log=None) -> Controller:
     """Synthesise ``options`` for ``plant``, or load the earlier result from the cache.
 
-    The cache key hashes the design options, the vehicle's parameters, the variant, the
-    measured outputs and the synthesis code (so an updated design method designs again); a
+    The cache key hashes the design options, the vehicle's parameters, how the plant was
+    built (variant, measured outputs, bearing reading: ``plant.options``) and the synthesis code (so an updated design method designs again); a
     cached file is re-read through :func:`controllers.law.load_controller`. A design that
     fails raises TestbedError and is not cached.
     """
-    key_data = {"options": options, "vehicle": vehicle.to_dict(), "dva": dva, "measured": measured,
-                "format": 1, "code": _controllers_digest()}
+    key_data = {"options": options, "vehicle": vehicle.to_dict(), "plant": plant.options,
+                "format": 2, "code": _controllers_digest()}
     key = hashlib.sha256(json.dumps(key_data, sort_keys=True).encode()).hexdigest()[:16]
     path = cache_dir() / "controllers" / f"{options['method']}-{key}.json"
     if path.is_file():
@@ -176,7 +175,7 @@ def controller_of(sc: Scenario, vehicle: Vehicle, plant: LinearPlant, log=None) 
 
         ctrl = reference_gain(sc["controller.gain"], plant)
     else:
-        ctrl = cached_design(plant, vehicle, design_options(sc), sc["vehicle.dva"], sc["vehicle.measured"], log)
+        ctrl = cached_design(plant, vehicle, design_options(sc), log)
     ctrl.check_plant(plant.states)
     if ctrl.kind == "output_feedback" and tuple(ctrl.y_names) and tuple(ctrl.y_names) != tuple(plant.y_names):
         raise TestbedError(f"controller {ctrl.name!r} measures {list(ctrl.y_names)}, but the scenario's plant "
@@ -213,7 +212,8 @@ def simulate_plant(sc: Scenario, vehicle: Vehicle, ctrl: Controller, profile: Ro
     return sim.simulate(vehicle, profile, speed=sc.speed, duration=sc["duration"], controller=ctrl,
                         actuator=actuator, plant=plant, dva=sc["vehicle.dva"], physics=physics,
                         controller_rate_hz=sc["controller.rate_hz"], sensor_noise=noise, seed=sc["seed"],
-                        one_sided_tyre=sc["physics.one_sided_tyre"], measured=sc["vehicle.measured"])
+                        one_sided_tyre=sc["physics.one_sided_tyre"], measured=sc["vehicle.measured"],
+                        bearing=sc["vehicle.bearing"])
 
 
 def actuator_spec(sc: Scenario):

@@ -32,6 +32,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from testbed.plant import BEARING_CHOICES, MEASURED_CHOICES
 from testbed.errors import TestbedError
 
 
@@ -89,7 +90,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     none_means="the shipped Shao et al. car"),
         "dva": Key("bool", True, "motor hung on the wheel as a DVA (DVA-EV); false: motor rigid on the wheel (IWM-EV)"),
         "measured": Key("str", "deflections", "measured outputs y: the three deflections (text of section 4) "
-                        "or the paper's printed Cy", choices=("deflections", "paper")),
+                        "or the paper's printed Cy", choices=tuple(MEASURED_CHOICES)),
+        "bearing": Key("str", "paper", "bearing force z2 row 3: +u as printed (paper) or -u, the force the "
+                       "wheel carries (physical)", choices=tuple(BEARING_CHOICES)),
     },
     "road": {
         "type": Key("str", "bump", "road profile: the bump of eq. (68) or an ISO 8608 random road",

@@ -30,12 +30,12 @@ def test_design_is_cached_by_its_options_in_the_cache_dir(tmp_path, monkeypatch,
     plant = quarter_car(vehicle)
     opts = {"method": "cor1", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
             "rate_hz": 1000.0, "options": {}}
-    a = runner.cached_design(plant, vehicle, opts, True, "deflections")
-    b = runner.cached_design(plant, vehicle, opts, True, "deflections")
+    a = runner.cached_design(plant, vehicle, opts)
+    b = runner.cached_design(plant, vehicle, opts)
     assert len(calls) == 1 and a.to_dict() == b.to_dict()
     assert len(list((tmp_path / "cache" / "controllers").glob("cor1-*.json"))) == 1
-    runner.cached_design(plant, vehicle, {**opts, "lambda_range": [0.7, 1.0]}, True, "deflections")
-    runner.cached_design(plant, vehicle.replace(ks=40000.0), opts, True, "deflections")
+    runner.cached_design(plant, vehicle, {**opts, "lambda_range": [0.7, 1.0]})
+    runner.cached_design(plant, vehicle.replace(ks=40000.0), opts)
     assert len(calls) == 3  # other options, another car: designed again
 
 
@@ -48,10 +48,10 @@ def test_damaged_cache_entry_is_designed_again(tmp_path, monkeypatch, vehicle):
     plant = quarter_car(vehicle)
     opts = {"method": "sf", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
             "rate_hz": 1000.0, "options": {}}
-    runner.cached_design(plant, vehicle, opts, True, "deflections")
+    runner.cached_design(plant, vehicle, opts)
     entry = next((tmp_path / "controllers").glob("sf-*.json"))
     entry.write_text("{ not json")
-    runner.cached_design(plant, vehicle, opts, True, "deflections")
+    runner.cached_design(plant, vehicle, opts)
     assert len(calls) == 2 and json.loads(entry.read_text())["kind"] == "state_feedback"
 
 
@@ -96,7 +96,7 @@ def test_changed_synthesis_code_invalidates_the_cache(tmp_path, monkeypatch, veh
     plant = quarter_car(vehicle)
     opts = {"method": "sf", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
             "rate_hz": 1000.0, "options": {}}
-    runner.cached_design(plant, vehicle, opts, True, "deflections")
+    runner.cached_design(plant, vehicle, opts)
     monkeypatch.setattr(runner, "_controllers_digest", lambda: "another version")
-    runner.cached_design(plant, vehicle, opts, True, "deflections")
+    runner.cached_design(plant, vehicle, opts)
     assert len(calls) == 2

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from testbed.errors import TestbedError
-from testbed.plant import MEASURED_CHOICES, LinearPlant, quarter_car
+from testbed.plant import BEARING_CHOICES, MEASURED_CHOICES, LinearPlant, quarter_car
 from testbed.vehicle import Vehicle, load_vehicle
 
 
@@ -21,11 +21,16 @@ def add_vehicle(parser: argparse.ArgumentParser, measured: bool = False) -> None
             "--measured", choices=sorted(MEASURED_CHOICES), default="deflections",
             help="measured outputs: the three deflections (default) or the paper's printed Cy",
         )
+        parser.add_argument(
+            "--bearing", choices=list(BEARING_CHOICES), default="paper",
+            help="bearing force z2 row 3: +u as printed (paper, default) or -u, the force the wheel carries (physical)",
+        )
 
 
 def vehicle_and_plant(args: argparse.Namespace) -> tuple[Vehicle, LinearPlant]:
     vehicle = load_vehicle(args.vehicle)
-    return vehicle, quarter_car(vehicle, dva=not args.no_dva, measured=getattr(args, "measured", "deflections"))
+    return vehicle, quarter_car(vehicle, dva=not args.no_dva, measured=getattr(args, "measured", "deflections"),
+                                bearing=getattr(args, "bearing", "paper"))
 
 
 def speed_ms(speed_kmh: float) -> float:

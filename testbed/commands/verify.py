@@ -41,7 +41,10 @@ def run(args) -> int:
 
     ctrl = load_controller(args.file)
     vehicle = load_vehicle(args.vehicle)
-    plant = quarter_car(vehicle, dva=len(ctrl.states) != 4)
+    # the plant the controller was designed for (design.plant_options), else the defaults
+    built = {"dva": len(ctrl.states) != 4, **(ctrl.design.get("plant_options") or {})}
+    plant = quarter_car(vehicle, dva=built["dva"], measured=built.get("measured", "deflections"),
+                        bearing=built.get("bearing", "paper"))
     lam = parse_interval(args.lam) if args.lam is not None else None
     cert = verify(ctrl, plant, lam, delay=args.delay, rate_hz=args.rate_hz, rho=args.rho)
     emit({"file": args.file, "name": ctrl.name, "kind": ctrl.kind, "certificate": cert}, args.json, _render)

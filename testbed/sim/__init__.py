@@ -77,6 +77,7 @@ def simulate(
     start: float = 0.0,
     one_sided_tyre: bool = True,
     measured: str = "deflections",
+    bearing: str = "paper",
 ) -> dict[str, np.ndarray]:
     """Run one closed-loop scenario and return its time series.
 
@@ -102,6 +103,8 @@ def simulate(
             physics tyre always does.
         measured: which outputs the controller measures (:data:`testbed.plant.MEASURED_CHOICES`);
             must match an output-feedback controller's ``Cy``.
+        bearing: reading of ``bearing_force`` (:data:`testbed.plant.BEARING_CHOICES`): ``+u``
+            as printed (``"paper"``) or ``-u`` (``"physical"``).
     Returns:
         the time-series columns (see the module docstring).
     """
@@ -124,7 +127,7 @@ def simulate(
     if sample_every < 1 or abs(ratio - sample_every) > 1e-6 * ratio:
         raise TestbedError(f"the controller period 1/{controller_rate_hz:g} Hz must be a whole number of "
                            f"physics steps of {dt:g} s", "controller_rate_hz")
-    lin = quarter_car(vehicle, dva=dva, measured=measured)
+    lin = quarter_car(vehicle, dva=dva, measured=measured, bearing=bearing)
     ctrl = controller if controller is not None else passive(lin.states)
     ctrl.check_plant(lin.states)
     if ctrl.kind == "output_feedback":
@@ -148,7 +151,7 @@ def simulate(
             xg = wheel_envelope(road.s, road.h, distance, opts.tyre_radius)
         model = LinearTwin(vehicle, lin, dt, xg, distance, speed, one_sided=one_sided_tyre)
     else:
-        model = _physics_plant(vehicle, road, opts, dva, lin.states, distance, speed, start)
+        model = _physics_plant(vehicle, road, opts, dva, lin.states, distance, speed, start, float(lin.D2[2, 0]))
     if plant == "physics":
         with captured_warnings():
             u_cmd, u_applied = run(model, sampled, chain, sample_every, sensor, noise)
@@ -163,7 +166,7 @@ def simulate(
     return out
 
 
-def _physics_plant(vehicle, road, opts, dva, states, distance, speed, start):
+def _physics_plant(vehicle, road, opts, dva, states, distance, speed, start, bearing_du):
     margin = 1.0 + (opts.tyre_radius or 0.0)
     hf = HField.from_profile(road, distance[0] - margin, distance[-1] + margin, opts.hfield_spacing)
     model = compile_model(vehicle, hf, dva, opts, start)
@@ -172,7 +175,7 @@ def _physics_plant(vehicle, road, opts, dva, states, distance, speed, start):
         h = wheel_envelope(surf.s, surf.h, distance, opts.tyre_radius)
     else:
         h = surf.height(distance)
-    return PhysicsPlant(vehicle, model, opts, dva, states, h, distance, speed)
+    return PhysicsPlant(vehicle, model, opts, dva, states, h, distance, speed, bearing_du)
 
 
 def _noise(spec, names, samples, seed):

@@ -24,9 +24,9 @@ deflection beyond :data:`DIVERGED_M`) stops the run with the time and the quanti
 
 Outputs per step ``k`` come from the sensors, which after ``mj_step`` still describe ``t_k``
 (``qpos``/``qvel`` are already at ``t_k+1``): ``body_acc`` from the body accelerometer minus g,
-``bearing_force = m_wheel * wheel_acc - dynamic_tyre_load + 2 u`` (force balance on the wheel, with
-the motor in m_wheel for the IWM-EV; the 2u because z2 row 3 adds +u while the actuator pushes the
-wheel with -u), deflections from joint positions minus the static equilibrium.
+``bearing_force = m_wheel * wheel_acc - dynamic_tyre_load + (1 + D2[2]) u`` (force balance on the
+wheel, with the motor in m_wheel for the IWM-EV; the actuator pushes the wheel with -u, so the
+paper's reading of z2 row 3, D2[2] = +1, adds 2u and the physical one, -1, adds nothing), deflections from joint positions minus the static equilibrium.
 """
 
 from __future__ import annotations
@@ -136,11 +136,13 @@ class PhysicsPlant:
     """
 
     def __init__(self, vehicle: Vehicle, model: mujoco.MjModel, options: PhysicsOptions, dva: bool,
-                 states: tuple[str, ...], road_h: np.ndarray, distance: np.ndarray, speed: float):
+                 states: tuple[str, ...], road_h: np.ndarray, distance: np.ndarray, speed: float,
+                 bearing_du: float = 1.0):
         from mjcf.builder import equilibrium
 
         self.vehicle, self.model, self.options, self.dva = vehicle, model, options, dva
         self.states = states
+        self.bearing_du = bearing_du  # coefficient of u in z2 row 3 (testbed.plant.BEARING_CHOICES)
         self.dt = options.dt
         self.steps = road_h.size - 1
         self.contact = options.tyre == "contact"
@@ -298,10 +300,10 @@ class PhysicsPlant:
             "susp_defl": L[:, s["susp"]] - self.eq["susp"],
             "tyre_defl": L[:, s["wheel_z"]] - self.eq["wheel_z"] - h,
             "dynamic_tyre_load": dyn,
-            # z2 row 3 is ks(xs-xu)+cs(xs'-xu')+kd(xd-xu)+cd(xd'-xu') + u, while the actuator
-            # pushes the wheel with -u; the wheel's force balance m xu'' = dyn + (row 3 - u) - u
+            # z2 row 3 is S + bearing_du u with S = ks(xs-xu)+cs(xs'-xu')+kd(xd-xu)+cd(xd'-xu'), while
+            # the actuator pushes the wheel with -u: the wheel's force balance m xu'' = dyn + S - u
             # gives row 3 from measured quantities.
-            "bearing_force": m_wheel * (L[:, s["wheel_az"]] - v.g) - dyn + 2.0 * self.u_log,
+            "bearing_force": m_wheel * (L[:, s["wheel_az"]] - v.g) - dyn + (1.0 + self.bearing_du) * self.u_log,
             "distance": L[:, s["carriage_x"]].copy(),
             "speed": L[:, s["carriage_vx"]].copy(),
         }
