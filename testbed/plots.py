@@ -13,12 +13,12 @@ temporary name and renamed.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
+from testbed.atomic import atomic_path
 from testbed.vehicle import Vehicle
 
 _PANELS = (
@@ -41,14 +41,9 @@ def _pyplot():
 
 
 def _save(fig, path: Path) -> Path:
-    path = Path(path)
-    tmp = path.with_name(path.stem + ".part.png")
-    try:
+    with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return Path(path)
 
 
 def _limit(vehicle: Vehicle, which: str | None) -> float | None:

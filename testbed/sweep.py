@@ -32,7 +32,6 @@ import dataclasses
 import io
 import itertools
 import json
-import os
 import sys
 import tomllib
 from collections.abc import Callable, Mapping
@@ -40,6 +39,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
+from testbed.atomic import write_text
 from testbed.errors import TestbedError
 from testbed.scenario import Scenario, load_scenario
 
@@ -227,9 +227,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     writer.writeheader()
     for r in rows:
         writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, path)
+    write_text(path, buf.getvalue())
 
 
 def _one_blas_thread() -> None:
