@@ -8,6 +8,7 @@ the solver returned, so a status of "optimal" alone never makes a controller.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import cvxpy as cp
@@ -18,6 +19,50 @@ SOLVER_OPTS = {"max_iter": 200, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_f
                # chordal decomposition made these small dense SDPs slower and less accurate here;
                # one thread: the machine is shared and the problems are small.
                "chordal_decomposition_enable": False, "max_threads": 1}
+
+
+#: strictness margin of every LMI in the scaled problem.
+MARGIN = 1e-7
+#: a solve counts only if every LMI holds on the returned values to this relative residual
+#: (the certificate then checks the controller itself).
+RESIDUAL = 1e-7
+
+
+@dataclasses.dataclass
+class Sdp:
+    """One solve: accepted (``ok``), objective g, solver iterations and status, variable values,
+    and the worst relative LMI residual found on the returned values."""
+
+    ok: bool
+    g: float
+    iterations: int
+    status: str
+    values: dict
+    lmi_max_eig: float
+
+
+class LmiProblem:
+    """A cvxpy problem compiled once, re-solved for new parameter values.
+
+    Subclasses set ``problem``, ``blocks`` (the LMI expressions that must be >= 0),
+    ``vars`` (name -> variable, values returned), the objective parameter ``g`` and, where
+    they have them, the bilinear scalar ``eps`` and the conditioning ``bound``.
+    """
+
+    eps: cp.Parameter | None = None
+    bound: cp.Parameter | None = None
+
+    def solve(self, eps: float | None = None, g: float | None = None, bound: float | None = None) -> Sdp:
+        for param, value in ((self.eps, eps), (self.g, g), (self.bound, bound)):
+            if value is not None:
+                param.value = value
+        ok, iters, status = solve(self.problem)
+        if not ok or any(v.value is None for v in self.vars.values()):
+            return Sdp(False, np.inf, iters, status, {}, np.inf)
+        # Numerical check of every LMI on the returned values (relative to its size).
+        worst = max(-min(np.linalg.eigvalsh(b.value)) / max(1.0, np.abs(b.value).max()) for b in self.blocks)
+        values = {k: v.value.copy() for k, v in self.vars.items()}
+        return Sdp(worst < RESIDUAL, float(self.g.value), iters, status, values, worst)
 
 
 def sym(block) -> cp.Expression:

@@ -28,32 +28,14 @@ affine in lambda, so they are imposed exactly at the two ends of the fault inter
 
 from __future__ import annotations
 
-import dataclasses
 
 import cvxpy as cp
 import numpy as np
 
-from controllers._lmi import max_eig, solve, sym
+from controllers._lmi import MARGIN, LmiProblem, sym
 from controllers._scaling import ScaledPlant
 
-#: strictness margin of every LMI in the scaled problem.
-MARGIN = 1e-7
-#: a solve counts only if every LMI holds on the returned values to this relative residual
-#: (the certificate then checks the controller itself).
-RESIDUAL = 1e-7
-
-
-@dataclasses.dataclass
-class Sdp:
-    ok: bool
-    g: float
-    iterations: int
-    status: str
-    values: dict
-    lmi_max_eig: float
-
-
-class Problem:
+class Problem(LmiProblem):
     """(61)-(64) for the fault interval [lo, hi], compiled once; ``eps1`` (and g) are parameters.
 
     mode ``"min"``: minimise g = gamma^2. mode ``"conditioned"``: g fixed; maximise the
@@ -115,20 +97,6 @@ class Problem:
         self.g = g
         self.vars = {"X": X, "Y": Y, "Ah": Ah, "Bh": Bh, "Ch": Ch}
         self.problem = cp.Problem(objective, cons)
-
-    def solve(self, eps: float, g: float | None = None, bound: float | None = None) -> Sdp:
-        self.eps.value = eps
-        if g is not None:
-            self.g.value = g
-        if bound is not None:
-            self.bound.value = bound
-        ok, iters, status = solve(self.problem)
-        if not ok or self.vars["X"].value is None:
-            return Sdp(False, np.inf, iters, status, {}, np.inf)
-        # Numerical check of every LMI on the returned values (relative to its size).
-        worst = max(-min(np.linalg.eigvalsh(b.value)) / max(1.0, np.abs(b.value).max()) for b in self.blocks)
-        values = {k: v.value.copy() for k, v in self.vars.items()}
-        return Sdp(worst < RESIDUAL, float(self.g.value), iters, status, values, worst)
 
 
 def reconstruct(sp: ScaledPlant, values: dict, lm: float):

@@ -18,12 +18,11 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from controllers._lmi import solve, sym
+from controllers._lmi import MARGIN, LmiProblem, sym
 from controllers._scaling import ScaledPlant
-from controllers.cor1 import MARGIN, RESIDUAL, Sdp
 
 
-class Problem:
+class Problem(LmiProblem):
     def __init__(self, sp: ScaledPlant, lo: float, hi: float, rho: float, constraints: bool, mode: str = "min"):
         n = sp.n
         Q = cp.Variable((n, n), symmetric=True)
@@ -54,20 +53,8 @@ class Problem:
             t = cp.Variable()
             cons.append(Q >> t * np.eye(n))
             objective = cp.Maximize(t)
-        self.g, self.Q, self.W = g, Q, W
+        self.g, self.vars = g, {"Q": Q, "W": W}
         self.problem = cp.Problem(objective, cons)
-
-    def solve(self, g: float | None = None, bound: float | None = None) -> Sdp:
-        if g is not None:
-            self.g.value = g
-        if bound is not None:
-            self.bound.value = bound
-        ok, iters, status = solve(self.problem)
-        if not ok or self.Q.value is None:
-            return Sdp(False, np.inf, iters, status, {}, np.inf)
-        worst = max(-min(np.linalg.eigvalsh(b.value)) / max(1.0, np.abs(b.value).max()) for b in self.blocks)
-        return Sdp(worst < RESIDUAL, float(self.g.value), iters, status,
-                   {"Q": self.Q.value.copy(), "W": self.W.value.copy()}, worst)
 
 
 def gain(values: dict) -> np.ndarray:

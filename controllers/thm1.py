@@ -41,12 +41,11 @@ import math
 import cvxpy as cp
 import numpy as np
 
-from controllers._lmi import solve, sym
+from controllers._lmi import MARGIN, LmiProblem, sym
 from controllers._scaling import ScaledPlant
-from controllers.cor1 import MARGIN, RESIDUAL, Sdp
 
 
-class Problem:
+class Problem(LmiProblem):
     def __init__(self, sp: ScaledPlant, lo: float, hi: float, d: float, mu: float, theta: float, rho: float,
                  constraints: bool, mode: str = "min"):
         n, m = sp.n, sp.Cy.shape[0]
@@ -121,19 +120,6 @@ class Problem:
         self.g = g
         self.vars = {"X": X, "Y": Y, "Ah": Ah, "Ahd": Ahd, "Bh": Bh, "Ch": Ch}
         self.problem = cp.Problem(objective, cons)
-
-    def solve(self, eps: float, g: float | None = None, bound: float | None = None) -> Sdp:
-        self.eps.value = eps
-        if g is not None:
-            self.g.value = g
-        if bound is not None:
-            self.bound.value = bound
-        ok, iters, status = solve(self.problem)
-        if not ok or self.vars["X"].value is None:
-            return Sdp(False, np.inf, iters, status, {}, np.inf)
-        worst = max(-min(np.linalg.eigvalsh(b.value)) / max(1.0, np.abs(b.value).max()) for b in self.blocks)
-        values = {k: v.value.copy() for k, v in self.vars.items()}
-        return Sdp(worst < RESIDUAL, float(self.g.value), iters, status, values, worst)
 
 
 def reconstruct(sp: ScaledPlant, values: dict, lm: float):
