@@ -11,7 +11,7 @@ from testbed.road import Bump, ISORoad, parse_road
 @pytest.fixture(scope="module")
 def long_class_b():
     road = ISORoad("B", seed=7)
-    return road, road.profile(length=40_000.0, spacing=0.02)
+    return road, road.profile(length=40_000.0)  # the default 1 cm grid
 
 
 def _octave_band_power(f, p, lo):
@@ -22,14 +22,14 @@ def _octave_band_power(f, p, lo):
 def test_profile_psd_matches_filter_psd_in_octave_bands(long_class_b):
     road, prof = long_class_b
     # 800 m segments: 0.00125 cycle/m resolution; 50 segments (99 with overlap)
-    f, p = scipy.signal.welch(prof.h, fs=1 / prof.spacing, nperseg=40_000)
+    f, p = scipy.signal.welch(prof.h, fs=1 / prof.spacing, nperseg=80_000)
     fine = np.geomspace(1e-3, 25, 200_000)
     for lo in 0.01 * 2.0 ** np.arange(10):  # octaves from 0.01 to 10.24 cycle/m
         est = _octave_band_power(f, p, lo)
         band = (fine >= lo) & (fine < 2 * lo)
         target = np.trapezoid(road.psd(fine[band]), fine[band])
-        # statistical error of ~100 averaged periodograms over >= 8 bins: well under 10 %;
-        # 15 % bounds it with margin at the lowest octave (fewest bins)
+        # lowest octave: 8 bins of ~50 independent periodograms, 5 % standard error, so 15 % is
+        # 3 sigma; the grid's aliasing adds at most 3.3 % at 10 cycle/m (1 cm spacing)
         assert est / target == pytest.approx(1.0, abs=0.15), f"octave from {lo:g} cycle/m"
 
 
