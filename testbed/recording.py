@@ -178,6 +178,27 @@ def write_recording(path: str | Path, runs: Mapping[str, Mapping[str, np.ndarray
     return path
 
 
+def write_sequence(path: str | Path, timeline: str, index: np.ndarray, columns: Mapping[str, np.ndarray],
+                   recording_id: str) -> Path:
+    """Write scalar series on an integer timeline (e.g. PSO ``iteration``) to an .rrd file, atomically.
+
+    ``columns`` maps entity path -> values, one per entry of ``index``.
+    """
+    import rerun as rr
+
+    from testbed.atomic import atomic_path
+
+    with atomic_path(path, suffix=".rrd") as tmp:
+        rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
+        rec.save(tmp)
+        indexes = [rr.TimeColumn(timeline, sequence=np.asarray(index))]
+        for entity, values in columns.items():
+            rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+        rec.flush()
+        rec.disconnect()
+    return Path(path)
+
+
 def read_recording(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Read a recording back: entity path -> (t in s, values), sorted by time.
 

@@ -22,7 +22,7 @@ import numpy as np
 from testbed.atomic import atomic_path, write_text
 from testbed.errors import TestbedError
 from testbed.optimize.pso import PSOResult
-from testbed.recording import APP_ID
+from testbed.recording import write_sequence
 
 HISTORY_SUFFIXES = (".csv", ".json", ".png")
 
@@ -88,18 +88,8 @@ def plot_history(path: Path, history: list[dict], title: str = "PSO convergence"
 
 def record_history(path: Path, history: list[dict], names: tuple[str, ...]) -> None:
     """Write the history into a Rerun recording (.rrd) on the timeline ``iteration``."""
-    import rerun as rr
-
     if Path(path).suffix.lower() != ".rrd":
         raise TestbedError(f"--record must end in .rrd, got {path}", "record")
-    k = np.array([r["iteration"] for r in history])
-    with atomic_path(path) as tmp:
-        rec = rr.RecordingStream(APP_ID, recording_id="testbed-optimize")
-        rec.save(tmp)
-        index = [rr.TimeColumn("iteration", sequence=k)]
-        for key in ("best", "mean", *names):
-            entity = f"fitness/{key}" if key in ("best", "mean") else f"gbest/{key}"
-            rec.send_columns(entity, indexes=index,
-                             columns=rr.Scalars.columns(scalars=np.array([r[key] for r in history], dtype=float)))
-        rec.flush()
-        rec.disconnect()
+    columns = {(f"fitness/{key}" if key in ("best", "mean") else f"gbest/{key}"): [r[key] for r in history]
+               for key in ("best", "mean", *names)}
+    write_sequence(path, "iteration", np.array([r["iteration"] for r in history]), columns, "testbed-optimize")
