@@ -27,13 +27,13 @@ import hashlib
 import json
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from testbed.plant import BEARING_CHOICES, MEASURED_CHOICES
 from testbed.errors import TestbedError
+from testbed.tomlfile import read_toml
 
 
 @dataclasses.dataclass(frozen=True)
@@ -443,14 +443,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
             raise TestbedError(f"no scenario file {str(path_or_name)!r} and no shipped scenario of that name; "
                                f"shipped: {', '.join(shipped_names())}", "scenario")
         path = found
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise TestbedError(f"cannot read scenario file {path}: {exc.strerror}", "scenario") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise TestbedError(f"{path}: not valid TOML: {exc}", "scenario") from exc
+    data, text = read_toml(path, "scenario")
     return scenario_from_dict(data, source=str(path), base_dir=path.parent, text=text)
 
 

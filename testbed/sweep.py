@@ -33,7 +33,6 @@ import io
 import itertools
 import json
 import sys
-import tomllib
 from collections.abc import Callable, Mapping
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -41,6 +40,7 @@ from typing import Any
 
 from testbed.atomic import write_text
 from testbed.errors import TestbedError
+from testbed.tomlfile import read_toml
 from testbed.scenario import Scenario, load_scenario
 
 _TOP_KEYS = ("scenario", "name", "set", "vary", "workers")
@@ -136,12 +136,7 @@ def load_sweep(path: str | Path) -> Sweep:
 
         found = shipped_sweep(str(path))
         path = found if found is not None else path
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise TestbedError(f"cannot read sweep file {path}: {exc.strerror}", "sweep") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise TestbedError(f"{path}: not valid TOML: {exc}", "sweep") from exc
+    data, _ = read_toml(path, "sweep")
     return sweep_from_dict(data, source=str(path), base_dir=path.parent)
 
 

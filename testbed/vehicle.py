@@ -17,11 +17,11 @@ same car with ``md`` added to ``mu`` (see :func:`testbed.plant.quarter_car`).
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from importlib import resources
 from pathlib import Path
 
 from testbed.errors import TestbedError
+from testbed.tomlfile import parse_toml, read_toml
 
 #: section -> key -> (meaning, unit). The single source of the schema.
 SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
@@ -173,16 +173,6 @@ def load_vehicle(path: str | Path | None = None) -> Vehicle:
     """Load and validate a vehicle TOML; ``None`` gives the shipped Shao et al. car."""
     if path is None:
         text = resources.files("testbed.vehicles").joinpath(f"{SHIPPED}.toml").read_text()
-        source = f"{SHIPPED}.toml"
-    else:
-        path = Path(path)
-        source = str(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise TestbedError(f"cannot read vehicle file {source}: {exc.strerror}", "vehicle") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise TestbedError(f"{source}: not valid TOML: {exc}", "vehicle") from exc
-    return vehicle_from_dict(data, source)
+        return vehicle_from_dict(parse_toml(text, f"{SHIPPED}.toml", "vehicle"), f"{SHIPPED}.toml")
+    data, _ = read_toml(path, "vehicle")
+    return vehicle_from_dict(data, str(path))
