@@ -8,8 +8,11 @@ equilibrium: ``t`` (s), ``road_height`` (m), ``body_acc`` (m/s^2), ``susp_defl``
 ``bearing_force`` (z2 row 3, N), ``u_cmd`` and ``u_applied`` (N, + pushes the body up).
 
 Hard-limit ratios (a value above 1 violates the limit):
-``stroke = max|susp_defl| / zmax``, ``tyre_load = max|dynamic_tyre_load| / static load``,
-``bearing = max|bearing_force| / Fmax``, ``actuator = max|u_applied| / umax``.
+``stroke = max|susp_defl| / zmax``, ``tyre_load = kt max|tyre_defl| / static load`` (the
+unclipped tyre force, so a wheel that lifts off counts as above 1; without ``tyre_defl``,
+``max|dynamic_tyre_load| / static load``), ``bearing = max|bearing_force| / Fmax``,
+``actuator = max|u_applied| / umax``. ``lift_off_fraction`` is the share of samples at which
+the tyre carries no load.
 """
 
 from __future__ import annotations
@@ -92,9 +95,10 @@ def wk_weighted_rms(acc: np.ndarray, dt: float) -> float:
 def limit_ratios(peaks: Mapping[str, float], vehicle: Vehicle) -> dict[str, float]:
     """Each hard limit's ratio from signal peaks (keys as in :data:`SIGNALS`)."""
     lim = vehicle.limits
+    tyre = vehicle.kt * peaks["tyre_defl"] if "tyre_defl" in peaks else peaks["dynamic_tyre_load"]
     out = {
         "stroke": peaks["susp_defl"] / lim.zmax,
-        "tyre_load": peaks["dynamic_tyre_load"] / vehicle.static_tyre_load(),
+        "tyre_load": tyre / vehicle.static_tyre_load(),
         "bearing": peaks["bearing_force"] / lim.Fmax,
     }
     if "u_applied" in peaks:
@@ -106,15 +110,18 @@ def series_metrics(series: Mapping[str, np.ndarray], vehicle: Vehicle) -> dict:
     """RMS and peak of every signal present, limit ratios and the Wk-weighted RMS.
 
     Returns ``{"rms": {...}, "peak": {...}, "limits": {...}, "limits_ok": bool,
-    "body_acc_wk_rms": float}``; signals missing from ``series`` are skipped.
+    "lift_off_fraction": float, "body_acc_wk_rms": float}``; signals missing from ``series`` are skipped.
     """
     names = [s for s in SIGNALS if s in series]
     out = {
         "rms": {s: rms(series[s]) for s in names},
         "peak": {s: peak(series[s]) for s in names},
     }
-    out["limits"] = limit_ratios(out["peak"], vehicle)
+    tyre_peak = {"tyre_defl": peak(series["tyre_defl"])} if "tyre_defl" in series else {}
+    out["limits"] = limit_ratios(out["peak"] | tyre_peak, vehicle)
     out["limits_ok"] = bool(all(v <= 1.0 for v in out["limits"].values()))
+    static = vehicle.static_tyre_load()
+    out["lift_off_fraction"] = float(np.mean(np.asarray(series["dynamic_tyre_load"]) <= -static * (1 - 1e-9)))
     t = np.asarray(series["t"])
     out["body_acc_wk_rms"] = wk_weighted_rms(series["body_acc"], float(t[1] - t[0]))
     return out

@@ -41,3 +41,22 @@ def test_series_metrics_flags_a_violated_limit(vehicle):
     m = series_metrics(s, vehicle)
     assert m["limits"]["stroke"] > 1 and m["limits_ok"] is False
     assert m["rms"]["susp_defl"] == pytest.approx(0.06 * np.sqrt(np.mean(np.sin(t) ** 2)))
+
+
+def test_a_wheel_lift_off_violates_the_tyre_load_limit(vehicle):
+    """The clipped tyre force bottoms out at minus the static load (ratio exactly 1), but the
+    wheel has left the road: the unclipped kt |xu - xg| says so, and the limit fails."""
+    static = vehicle.static_tyre_load()
+    t = np.arange(0, 1, 1e-3)
+    # compression up to 0.5 static; extension to 1.5 static/kt, 0.5 static/kt clear of the road
+    tyre_defl = static / vehicle.kt * (0.5 + np.sin(2 * np.pi * t))
+    dyn = np.maximum(-vehicle.kt * tyre_defl, -static)
+    s = {"t": t, "body_acc": 0 * t, "susp_defl": 0 * t, "tyre_defl": tyre_defl, "dynamic_tyre_load": dyn,
+         "bearing_force": 0 * t, "u_applied": 0 * t}
+    m = series_metrics(s, vehicle)
+    assert m["peak"]["dynamic_tyre_load"] == pytest.approx(static)  # clipped: looks like ratio 1
+    assert m["limits"]["tyre_load"] == pytest.approx(1.5, rel=1e-4) and m["limits_ok"] is False
+    assert 0.1 < m["lift_off_fraction"] < 0.5
+    s_low = s | {"tyre_defl": 0.6 * tyre_defl, "dynamic_tyre_load": -vehicle.kt * 0.6 * tyre_defl}
+    low = series_metrics(s_low, vehicle)
+    assert low["limits_ok"] is True and low["lift_off_fraction"] == 0.0
