@@ -232,7 +232,10 @@ def physics_options(sc: Scenario):
     """The scenario's physics options as a :class:`testbed.sim.PhysicsOptions`."""
     from testbed import sim
 
-    return sim.PhysicsOptions(tyre=sc["physics.tyre"], dt=sc["physics.dt"], integrator=sc["physics.integrator"],
+    from mjcf import DEFAULT_DT
+
+    dt = sc["physics.dt"] if sc["physics.dt"] is not None else DEFAULT_DT[sc["physics.tyre"]]
+    return sim.PhysicsOptions(tyre=sc["physics.tyre"], dt=dt, integrator=sc["physics.integrator"],
                               hfield_spacing=sc["physics.hfield_spacing"], bump_stops=sc["physics.bump_stops"],
                               tyre_radius=sc["physics.tyre_radius"])
 

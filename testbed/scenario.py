@@ -31,6 +31,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from mjcf import DEFAULT_DT, MAX_DT, TYRE_MODELS
 from testbed.plant import BEARING_CHOICES, MEASURED_CHOICES
 from testbed.errors import TestbedError
 from testbed.tomlfile import read_toml
@@ -143,9 +144,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "physics": {
         "tyre": Key("str", "force", "tyre model of the physics plant: exact one-sided force from the road "
-                    "surface, or an in-engine contact patch (needs physics.dt <= 2e-4)",
-                    choices=("force", "contact")),
-        "dt": Key("float", 1e-3, "physics step", "s", high=0.01, **_POS),
+                    f"surface, or an in-engine contact patch (needs physics.dt <= {MAX_DT['contact']:g})",
+                    choices=TYRE_MODELS),
+        "dt": Key("float", None, "physics step", "s", high=max(MAX_DT.values()), **_POS,
+                  none_means=" for the force tyre, ".join(f"{DEFAULT_DT[t]:g}" for t in TYRE_MODELS)
+                  + " for the contact tyre (at most " + ", ".join(f"{MAX_DT[t]:g}" for t in TYRE_MODELS) + ")"),
         "integrator": Key("str", "RK4", "MuJoCo integrator of the physics plant",
                           choices=("RK4", "Euler", "implicit", "implicitfast")),
         "hfield_spacing": Key("float", 0.01, "heightfield grid spacing along the road (physics)", "m",

@@ -14,7 +14,8 @@ from testbed.commands._common import add_json, speed_ms
 from testbed.errors import TestbedError
 from testbed.report import emit, table
 from testbed.road import parse_road
-from testbed.sim.physics import TYRE_MODELS, PhysicsOptions
+from mjcf import DEFAULT_DT, TYRE_MODELS
+from testbed.sim.physics import PhysicsOptions
 from testbed.vehicle import load_vehicle
 
 
@@ -27,7 +28,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="ISO road seed (default 0)")
     p.add_argument("--length", type=float, default=30.0, help="road length, m (default 30)")
     p.add_argument("--tyre", choices=TYRE_MODELS, default="force", help="tyre model (default force)")
-    p.add_argument("--dt", type=float, default=None, help="physics step, s (default 1e-3; 1e-4 for the contact tyre)")
+    p.add_argument("--dt", type=float, default=None, help="physics step, s (default: "
+                   + ", ".join(f"{DEFAULT_DT[t]:g} for the {t} tyre" for t in TYRE_MODELS) + ")")
     p.add_argument("--hfield-spacing", type=float, default=0.01, help="hfield spacing, m (default 0.01)")
     p.add_argument("--bump-stops", action="store_true", help="suspension travel stops at +-zmax")
     p.add_argument("--speed-kmh", type=float, default=25.0,
@@ -43,7 +45,7 @@ def run(args) -> None:
         road = type(road)(start=1.0)  # the car starts on flat road, 1 m before the bump
     if not args.length > 0:
         raise TestbedError(f"--length must be positive, got {args.length}", "length")
-    dt = args.dt if args.dt is not None else (1e-3 if args.tyre == "force" else 1e-4)
+    dt = args.dt if args.dt is not None else DEFAULT_DT[args.tyre]
     opts = PhysicsOptions(tyre=args.tyre, dt=dt, hfield_spacing=args.hfield_spacing, bump_stops=args.bump_stops)
     opts.validate()
     hf = HField.from_profile(road.profile(args.length), 0.0, args.length, opts.hfield_spacing)

@@ -85,18 +85,20 @@ def measured_gains(sc, ctrl, dva: bool, f: np.ndarray, settle: float = 2.5, peri
     speed = sc.speed
     sc = sc.with_overrides({"vehicle.dva": dva})
     out = {s: [] for s in signals}
+    physics = runner.physics_options(sc)
+    dt = physics.dt
     for fk in np.asarray(f, dtype=float):
-        n_per = int(math.ceil(periods * 1.0 / fk / sc["physics.dt"]))
-        duration = settle + n_per * sc["physics.dt"]
+        n_per = int(math.ceil(periods * 1.0 / fk / dt))
+        duration = settle + n_per * dt
         s = np.arange(0.0, speed * duration + 1.0, sc["physics.hfield_spacing"])
         profile = RoadProfile(s, AMPLITUDE * np.sin(2 * np.pi * fk * s / speed))
         ts = sim.simulate(vehicle, profile, speed=speed, duration=duration, controller=ctrl,
                           actuator=runner.actuator_spec(sc), plant=plant, dva=dva,
-                          physics=runner.physics_options(sc),
-                          controller_rate_hz=sc["controller.rate_hz"], seed=sc["seed"],
-                          one_sided_tyre=sc["physics.one_sided_tyre"], measured=sc["vehicle.measured"])
+                          physics=physics, controller_rate_hz=sc["controller.rate_hz"], seed=sc["seed"],
+                          one_sided_tyre=sc["physics.one_sided_tyre"], measured=sc["vehicle.measured"],
+                          bearing=sc["vehicle.bearing"])
         t = np.asarray(ts["t"])
-        keep = t >= t[-1] - (n_per - 1) * sc["physics.dt"] - 1e-12
+        keep = t >= t[-1] - (n_per - 1) * dt - 1e-12
         for name in signals:
             if name in ts:
                 out[name].append(_fundamental(t[keep], np.asarray(ts[name])[keep], fk) / AMPLITUDE)

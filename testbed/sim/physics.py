@@ -41,13 +41,8 @@ import numpy as np
 from testbed.errors import TestbedError
 from testbed.vehicle import Vehicle
 
-TYRE_MODELS = ("force", "contact")
-#: largest physics step per tyre model, s (force tyre: bump nRMS with cor1 1.1e-5 at 1e-3, 9e-5 at
-#: 2e-3, RK4 on the 12 Hz wheel hop and the road's first-order hold; contact tyre: bump nRMS with cor1 is 0.8 % at 1e-4, 5.5 % at 2e-4).
-MAX_DT = {"force": 2e-3, "contact": 1e-4}
-#: largest hfield spacing per tyre model, m (the surface is linear between samples; measured bump
-#: nRMS against the 1 cm profile: 0.039 % at 2 cm, 0.29 % at 5 cm, 1.2 % at 10 cm).
-MAX_SPACING = {"force": 0.02, "contact": 0.02}
+from mjcf import MAX_DT, MAX_SPACING, TYRE_MODELS  # noqa: F401 (re-exported: the tyre models' limits)
+
 DIVERGED_M = 1e3  # m; a deflection this large is a diverged run, not a car
 _BAD = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADCTRL")
 _WARNINGS: list[str] = []
