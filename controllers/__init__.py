@@ -31,8 +31,8 @@ infimum is 0), ``resolve_factor`` (1.05), ``theta_r`` (1.0, Theorem 1), ``rate_h
 Bad input, an infeasible design, a solver failure or a failed certificate raise
 :class:`testbed.errors.TestbedError`: nothing failing is ever returned.
 
-``verify(controller, plant, lambda_range=None, delay=None, rate_hz=1000.0, n_grid=61, rho=None,
-gamma=None)`` returns the certificate dict (top-level ``passed``; ``checks`` with stability,
+``verify(controller, plant, lambda_range=None, delay=None, rate_hz=None, n_grid=61, rho=None,
+gamma=None)`` (None: the design's value, else 1000 Hz) returns the certificate dict (top-level ``passed``; ``checks`` with stability,
 hinf, delay_margin, hinf_delay (delay > 0), energy_to_peak, conditioning, sampled), trusting no
 solver; see :mod:`controllers.certificate`. The LMIs and their derivation: docs/synthesis.md.
 """
@@ -44,7 +44,7 @@ _PUBLIC = {"DesignResult": "controllers.design", "DESIGNS": "controllers.design"
 __all__ = ["DESIGNS", "DesignResult", "design", "reference_gain", "verify"]
 
 
-def verify(controller, plant, lambda_range=None, delay=None, rate_hz=1000.0, **options):
+def verify(controller, plant, lambda_range=None, delay=None, rate_hz=None, **options):
     """The certificate of a controller on a plant (:func:`controllers.certificate.verify`)."""
     from controllers.certificate import verify as _verify
 

@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from controllers import analysis
-from controllers.law import Controller
+from controllers.law import DEFAULT_RATE_HZ, Controller
 from testbed.errors import TestbedError
 from testbed.plant import LinearPlant
 
@@ -63,17 +63,19 @@ def check_delay(delay: float, mu: float = 0.0) -> tuple[float, float]:
 
 
 def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay: float | None = None,
-           rate_hz: float = 1000.0, n_grid: int = MIN_GRID, rho: float | None = None,
+           rate_hz: float | None = None, n_grid: int = MIN_GRID, rho: float | None = None,
            gamma: float | None = None) -> dict:
     """Certificate of ``controller`` on ``plant`` (see module docstring). Never raises on a failing check.
 
-    Defaults come from ``controller.design`` (lambda_range, delay, rho) and ``controller.gamma``.
+    Defaults come from ``controller.design`` (lambda_range, delay, rho, rate_hz; else
+    :data:`controllers.law.DEFAULT_RATE_HZ`) and ``controller.gamma``.
     """
     design = controller.design or {}
     lo, hi = check_interval(lambda_range if lambda_range is not None else design.get("lambda_range", (1.0, 1.0)))
     delay, _ = check_delay(float(delay if delay is not None else design.get("delay", 0.0)))
     if n_grid < MIN_GRID:
         raise TestbedError(f"n_grid must be >= {MIN_GRID}, got {n_grid}", "n_grid")
+    rate_hz = float(rate_hz if rate_hz is not None else design.get("rate_hz", DEFAULT_RATE_HZ))
     if not rate_hz > 0:
         raise TestbedError(f"rate_hz must be positive, got {rate_hz}", "rate_hz")
     rho = float(rho if rho is not None else design.get("rho", 1.0))

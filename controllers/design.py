@@ -21,7 +21,7 @@ import numpy as np
 from controllers import analysis, cor1, state_feedback, thm1
 from controllers._scaling import ScaledPlant, scale
 from controllers.certificate import check_delay, check_interval, verify
-from controllers.law import Controller
+from controllers.law import DEFAULT_RATE_HZ, Controller
 from testbed.errors import TestbedError
 from testbed.plant import LinearPlant
 
@@ -99,7 +99,7 @@ def _eps_max(sp: ScaledPlant) -> float:
 
 def design(plant: LinearPlant, design: str = "cor1", lambda_range=(0.4, 1.0), delay: float = 0.0, mu: float = 0.0,
            constraints: bool = True, rho: float = 1.0, gamma: float | None = None, resolve_factor: float = 1.05,
-           theta_r: float = 1.0, rate_hz: float = 1000.0, n_grid: int = 61, coarse: int | None = None, golden: int = 4,
+           theta_r: float = 1.0, rate_hz: float = DEFAULT_RATE_HZ, n_grid: int = 61, coarse: int | None = None, golden: int = 4,
            name: str | None = None) -> DesignResult:
     """Design, reconstruct and certify one controller; see the package docstring for every option."""
     if design not in DESIGNS:

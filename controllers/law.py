@@ -30,6 +30,8 @@ from testbed.errors import TestbedError
 from testbed.report import to_jsonable
 
 KINDS = ("output_feedback", "state_feedback", "passive")
+#: default sample rate of a controller's sampled-data implementation (and its certificate), Hz.
+DEFAULT_RATE_HZ = 1000.0
 CONTROL_LAW = {
     "output_feedback": "xk' = Ak xk + Akd xk(t - d(t)) + Bk y; u_d = Ck xk; y = Cy x; u = lambda u_d(t - d(t)); u > 0 pushes the sprung mass up",
     "state_feedback": "u_d = K x; u = lambda u_d(t - d(t)); u > 0 pushes the sprung mass up",

@@ -12,6 +12,10 @@ TABLE2 = {
 #: Section 5.1 / Table 1: the PSO optimum.
 PSO_OPTIMUM = {"md": 30.0, "ks": 42288.0, "cs": 1686.0, "kd": 30542.0, "cd": 1157.0}
 
+#: Eq. (23) as decoded from the OCR: PSO search bounds (kg, N/m, N s/m).
+PSO_BOUNDS = {"md": (20.0, 50.0), "kd": (30000.0, 50000.0), "cd": (1000.0, 3000.0),
+              "ks": (30000.0, 50000.0), "cs": (1000.0, 3000.0)}
+
 #: Section 5.1: PSO settings and fitness weights p1..p4.
 PSO_SETTINGS = {"w_in": 0.9, "w_fn": 0.1, "c1": 1.3, "c2": 1.7, "iterations": 20}
 PSO_WEIGHTS = (0.4, 0.2, 0.2, 0.2)

@@ -18,8 +18,8 @@ kd, cd terms are absent).
 
 Bearing force (``bearing=``): ``"paper"`` (default) adds ``+u`` as the printed ``D2 = [0 0 1]^T``;
 ``"physical"`` adds ``-u``, the force the wheel actually carries from the suspension and the
-motor mount (the actuator pushes the wheel down with ``-u``), i.e. ``md xd'' + mu xu'' - kt (xg-xu)``
-with the DVA. The two differ by ``2u``; the passive car is the same either way.
+motor mount (the actuator pushes the wheel down with ``-u``), i.e. ``mu xu'' - kt (xg-xu)``.
+The two differ by ``2u``; the passive car is the same either way.
 
 Measured outputs (``measured=``): ``"deflections"`` (default; the text of section 4:
 suspension, motor and tyre deflections) or ``"paper"`` (the printed

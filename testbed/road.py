@@ -37,6 +37,7 @@ from typing import Protocol
 import numpy as np
 import scipy.signal
 
+from testbed import paper
 from testbed.errors import TestbedError
 
 #: ISO 8608 geometric-mean displacement PSD Gq(n0) of each class, m^3 (n0 = 0.1 cycle/m).
@@ -114,8 +115,8 @@ class Bump:
     Paper values: a = 0.1 m, l = 2 m, crossed at v0 = 25 km/h.
     """
 
-    height: float = 0.1
-    length: float = 2.0
+    height: float = paper.BUMP["height"]
+    length: float = paper.BUMP["length"]
     start: float = 0.0
 
     def __post_init__(self):

@@ -31,9 +31,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from controllers.law import DEFAULT_RATE_HZ
 from mjcf import DEFAULT_DT, MAX_DT, TYRE_MODELS
+from testbed import paper
 from testbed.plant import BEARING_CHOICES, MEASURED_CHOICES
 from testbed.errors import TestbedError
+from testbed.road import Bump, ISORoad
 from testbed.tomlfile import read_toml
 
 
@@ -99,14 +102,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "type": Key("str", "bump", "road profile: the bump of eq. (68) or an ISO 8608 random road",
                     choices=("bump", "iso")),
         "speed_kmh": Key("float", None, "forward speed", "km/h", high=300.0,
-                         none_means="25 for the bump, 40 for an ISO road (the paper's)", **_POS),
+                         none_means=f"{paper.BUMP['speed_kmh']:g} for the bump, {paper.ROAD_SPEED_KMH:g} for an "
+                                    "ISO road (the paper's)", **_POS),
         "length": Key("float", None, "road length laid out", "m", **_POS,
                       none_means="the distance covered in the duration, plus 1 m"),
-        "height": Key("float", 0.1, "bump height a (bump only)", "m", high=1.0, **_POS),
-        "bump_length": Key("float", 2.0, "bump length l (bump only)", "m", high=100.0, **_POS),
+        "height": Key("float", Bump.height, "bump height a (bump only)", "m", high=1.0, **_POS),
+        "bump_length": Key("float", Bump.length, "bump length l (bump only)", "m", high=100.0, **_POS),
         "start": Key("float", 0.0, "distance from the start of the road to the bump (bump only)", "m", **_NONNEG),
         "class": Key("str", "B", "ISO 8608 class (iso only)", choices=tuple("ABCDEFGH")),
-        "cutoff": Key("float", 0.011, "spatial cut-off n_c of the ISO filter (iso only)", "cycle/m", **_POS),
+        "cutoff": Key("float", ISORoad.cutoff, "spatial cut-off n_c of the ISO filter (iso only)", "cycle/m", **_POS),
         "noise": Key("str", "one-sided", "white-noise convention of the ISO filter (iso only)",
                      choices=("one-sided", "unit-intensity")),
         "seed": Key("int", 0, "seed of the random road (iso only)", **_NONNEG),
@@ -129,7 +133,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "constraints": Key("bool", True, "include the output and actuator constraint LMIs (type = \"design\")"),
         "options": Key("table", None, "further keyword options passed to controllers.design as they are "
                        "(type = \"design\"; checked by the design)", none_means="none"),
-        "rate_hz": Key("float", 1000.0, "sample rate of the controller", "Hz", high=1e6, **_POS),
+        "rate_hz": Key("float", DEFAULT_RATE_HZ, "sample rate of the controller", "Hz", high=1e6, **_POS),
     },
     "actuator": {
         "delay": Key("float", 0.0, "input delay d(t) bound", "s", high=1.0, **_NONNEG),
@@ -177,7 +181,7 @@ _SECTION_DOCS = {
     "outputs": "what the run folder holds",
 }
 
-SPEED_DEFAULT_KMH = {"bump": 25.0, "iso": 40.0}
+SPEED_DEFAULT_KMH = {"bump": paper.BUMP["speed_kmh"], "iso": paper.ROAD_SPEED_KMH}
 _ROAD_ONLY = {"bump": ("height", "bump_length", "start"), "iso": ("class", "cutoff", "noise", "seed")}
 
 

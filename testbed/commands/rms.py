@@ -13,7 +13,8 @@ def register(sub) -> None:
     p = sub.add_parser("rms", help="stationary RMS of the passive car on an ISO road (Lyapunov, exact)")
     p.add_argument("--road", default="iso-b", help="iso-a .. iso-h (default iso-b)")
     p.add_argument("--speed-kmh", type=float, default=40.0, help="forward speed, km/h (default 40)")
-    p.add_argument("--cutoff", type=float, default=0.011, help="spatial cut-off n_c, cycle/m (default 0.011)")
+    p.add_argument("--cutoff", type=float, default=ISORoad.cutoff,
+                   help=f"spatial cut-off n_c, cycle/m (default {ISORoad.cutoff:g})")
     p.add_argument("--noise", choices=list(NOISE_INTENSITY), default="one-sided", help="white-noise convention")
     add_vehicle(p)
     add_json(p)

@@ -6,6 +6,7 @@ written atomically). See :mod:`controllers` for the designs and options.
 
 from __future__ import annotations
 
+from controllers.law import DEFAULT_RATE_HZ
 from testbed.commands._common import add_json, add_vehicle, vehicle_and_plant
 from testbed.errors import TestbedError
 from testbed.report import emit, table
@@ -37,7 +38,7 @@ def register(sub) -> None:
     p.add_argument("--rho", type=float, default=1.0, help="energy level: constraints hold for ||w||^2 <= rho/gamma^2")
     p.add_argument("--gamma", type=float, default=None, help="target gamma (default 1.05 x the optimum)")
     p.add_argument("--no-constraints", action="store_true", help="drop the output and actuator constraint LMIs")
-    p.add_argument("--rate-hz", type=float, default=1000.0, help="controller sample rate for the certificate")
+    p.add_argument("--rate-hz", type=float, default=DEFAULT_RATE_HZ, help="controller sample rate for the certificate")
     p.add_argument("--name", default=None, help="controller name (default: the design)")
     p.add_argument("--out", required=True, metavar="FILE", help="controller JSON file to write")
     add_vehicle(p, measured=True)

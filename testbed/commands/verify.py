@@ -20,7 +20,8 @@ def register(sub) -> None:
     p.add_argument("--lambda", dest="lam", default=None, metavar="LO:HI",
                    help="fault interval (default: the one in the file's design record, else 1:1)")
     p.add_argument("--delay", type=float, default=None, help="delay to certify (default: the design's)")
-    p.add_argument("--rate-hz", type=float, default=1000.0, help="controller sample rate")
+    p.add_argument("--rate-hz", type=float, default=None,
+                   help="controller sample rate, Hz (default: the design's, else 1000)")
     p.add_argument("--rho", type=float, default=None, help="energy level (default: the design's, else 1)")
     p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML (default: the shipped car)")
     add_json(p)

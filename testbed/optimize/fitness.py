@@ -50,10 +50,8 @@ from testbed.vehicle import Vehicle
 
 #: searched parameters, in the order of eq. (23)'s vector X_gbest.
 PARAMETERS = ("md", "kd", "cd", "ks", "cs")
-#: eq. (23): md in [20, 50] kg, kd in [30000, 50000] N/m, cd in [1000, 3000] N s/m,
-#: ks in [30000, 50000] N/m, cs in [1000, 3000] N s/m.
-PAPER_BOUNDS = {"md": (20.0, 50.0), "kd": (30000.0, 50000.0), "cd": (1000.0, 3000.0),
-                "ks": (30000.0, 50000.0), "cs": (1000.0, 3000.0)}
+#: eq. (23)'s bounds (testbed.paper.PSO_BOUNDS).
+PAPER_BOUNDS = paper.PSO_BOUNDS
 #: the signals of eq. (22)'s terms, in the order of the weights p1..p4.
 TERMS = ("body_acc", "susp_defl", "dynamic_tyre_load", "bearing_force")
 

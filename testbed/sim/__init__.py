@@ -45,7 +45,7 @@ from typing import Mapping
 
 import numpy as np
 
-from controllers.law import Controller, passive
+from controllers.law import DEFAULT_RATE_HZ, Controller, passive
 from mjcf.builder import HField, compile_model
 from testbed.errors import TestbedError
 from testbed.road import RoadProfile
@@ -71,7 +71,7 @@ def simulate(
     plant: str = "physics",
     dva: bool = True,
     physics: PhysicsOptions | None = None,
-    controller_rate_hz: float = 1000.0,
+    controller_rate_hz: float = DEFAULT_RATE_HZ,
     sensor_noise: Mapping[str, float] | None = None,
     seed: int = 0,
     start: float = 0.0,
