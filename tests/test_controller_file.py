@@ -64,3 +64,16 @@ def test_malformed_json_is_refused(tmp_path):
     (tmp_path / "c.json").write_text("{not json")
     with pytest.raises(TestbedError, match="not valid JSON"):
         load_controller(tmp_path / "c.json")
+
+
+def test_certificate_defaults_to_the_rate_the_design_was_made_for(vehicle):
+    import dataclasses
+
+    from controllers import reference_gain, verify
+    from testbed.plant import quarter_car
+
+    plant = quarter_car(vehicle)
+    kc = reference_gain("Kc", plant)
+    at_200 = dataclasses.replace(kc, design={**kc.design, "rate_hz": 200.0})
+    assert verify(at_200, plant, (0.4, 1.0))["checks"]["sampled"]["rate_hz"] == 200.0
+    assert verify(kc, plant, (0.4, 1.0), rate_hz=500.0)["checks"]["sampled"]["rate_hz"] == 500.0
