@@ -203,6 +203,9 @@ def write_model(path: str | Path, vehicle: Vehicle, hfield: HField, dva: bool = 
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise TestbedError(f"output folder {parent} does not exist", "out")
+    for target in (path, parent / bin_name):  # refuse before anything is moved into place
+        if target.is_dir():
+            raise TestbedError(f"cannot write the model to {path}: {target} is a folder", "out")
     tmpdir = Path(tempfile.mkdtemp(dir=parent, prefix=".mjcf-"))
     try:
         (tmpdir / bin_name).write_bytes(blob)

@@ -51,6 +51,20 @@ def atomic_path(path: str | Path, suffix: str = "") -> Iterator[Path]:
             os.unlink(tmp)
 
 
+def check_target(path: str | Path) -> Path:
+    """Refuse, before any work, an output file that cannot be written: a missing or read-only
+    folder, or a folder in its place."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise TestbedError(f"cannot write {path}: folder {parent} does not exist", "out")
+    if path.is_dir():
+        raise TestbedError(f"cannot write {path}: it is a folder", "out")
+    if not os.access(parent, os.W_OK):
+        raise TestbedError(f"cannot write {path}: folder {parent} is not writable", "out")
+    return path
+
+
 def write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
     with atomic_path(path) as tmp:

@@ -7,6 +7,7 @@ written atomically). See :mod:`controllers` for the designs and options.
 from __future__ import annotations
 
 from controllers.law import DEFAULT_RATE_HZ
+from testbed.atomic import check_target
 from testbed.commands._common import add_json, add_vehicle, vehicle_and_plant
 from testbed.errors import TestbedError
 from testbed.report import emit, table
@@ -70,6 +71,7 @@ def _render(data: dict) -> str:
 def run(args) -> None:
     import controllers
 
+    check_target(args.out)  # before a solve that may take a minute
     lo, hi = parse_interval(args.lam)
     delay = args.delay if args.delay is not None else (0.005 if args.design == "thm1" else 0.0)
     _, plant = vehicle_and_plant(args)
