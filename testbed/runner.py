@@ -88,11 +88,36 @@ def road_of(sc: Scenario) -> RoadProfile:
         road = Bump(height=sc["road.height"], length=sc["road.bump_length"], start=sc["road.start"])
     else:
         road = ISORoad(sc["road.class"], seed=sc["road.seed"], cutoff=sc["road.cutoff"], noise=sc["road.noise"])
+    _check_road_length(sc)
+    return road.profile(sc.road_length)
+
+
+def _check_road_length(sc: Scenario) -> None:
     need = sc.speed * sc["duration"]
     if sc.road_length < need:
         raise TestbedError(f"{sc.source}: road.length = {sc.road_length} m is shorter than the "
                            f"{need:.2f} m covered in {sc['duration']} s at {sc.speed * 3.6:g} km/h", "road.length")
-    return road.profile(sc.road_length)
+
+
+def preflight(sc: Scenario) -> None:
+    """Every check that needs no simulation or synthesis, so that a bad scenario is refused before
+    any run starts: the vehicle file, the road length, the physics options against the tyre model,
+    the controller period against the physics step, a controller file or gain against the plant."""
+    from testbed import sim
+
+    try:
+        vehicle = vehicle_of(sc)
+        plant = plant_of(sc, vehicle)
+        _check_road_length(sc)
+        physics = physics_options(sc)
+        if "physics" in sc.plants:
+            physics.validate()
+        sim.steps_per_sample(sc["controller.rate_hz"], physics.dt)
+        if sc["controller.type"] in ("file", "reference"):
+            controller_of(sc, vehicle, plant)
+    except TestbedError as exc:
+        message = str(exc) if str(exc).startswith(sc.source) else f"{sc.source}: {exc}"
+        raise TestbedError(message, exc.field) from exc
 
 
 def cache_dir() -> Path:
@@ -409,6 +434,8 @@ def run_many(scenarios: list[Scenario], out: str | Path, record: bool = False, s
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise TestbedError(f"two scenarios share the name {dup[0]!r}; set `name` in one of them", "name")
+    for sc in scenarios:  # refuse a bad scenario before any run is written
+        preflight(sc)
     results = []
     for sc in scenarios:
         try:

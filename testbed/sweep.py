@@ -236,7 +236,7 @@ def _one_blas_thread() -> None:
 def run_sweep(sweep: Sweep, out: str | Path = "runs", workers: int | None = None, record: bool = False,
               progress: Callable[[str], None] | None = None, log=None) -> dict:
     """Run every point not already finished; return ``{"folder", "rows", "ran", "skipped", "failed"}``."""
-    from testbed.runner import check_writable
+    from testbed.runner import check_writable, preflight
 
     folder = check_writable(Path(out) / sweep.name)
     workers = workers or sweep.workers or 1
@@ -253,6 +253,8 @@ def run_sweep(sweep: Sweep, out: str | Path = "runs", workers: int | None = None
         if o is not None:
             (progress or bar.step)(f"{folder_name(i, sweep.scenarios[i])} (finished earlier)")
     if todo:
+        for i in todo:  # refuse a bad combination before any run starts
+            preflight(sweep.scenarios[i])
         _prepare_designs([sweep.scenarios[i] for i in todo], log)
         with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
             futures = {pool.submit(_run_one, sweep.scenarios[i], str(folder), folder_name(i, sweep.scenarios[i]),

@@ -174,14 +174,33 @@ def test_cli_bad_scenario_exits_2_and_runs_nothing(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_cli_failed_run_exits_1_and_others_still_run(tmp_path, capsys):
+def test_cli_failed_run_exits_1_and_others_still_run(tmp_path, capsys, vehicle):
+    import dataclasses
+
+    from controllers import reference_gain
+    from testbed.plant import quarter_car
+
+    # the paper's Kc with its printed sign destabilises the car (DESIGN.md section 2): the run
+    # diverges, which only the simulation can find
+    kc = reference_gain("Kc", quarter_car(vehicle))
+    dataclasses.replace(kc, K=-kc.K, name="kc_printed", certificate=None).save(tmp_path / "bad.json")
     good = _scenario_file(tmp_path, 'duration = 0.6\nplant = "linear"\n[outputs]\nplots = false\n', "good.toml")
-    # a road shorter than the distance covered fails at run time, not at validation
-    short = _scenario_file(tmp_path, 'duration = 0.6\nplant = "linear"\n[road]\nlength = 1.0\n', "short.toml")
-    assert main(["run", short, good, "--out", str(tmp_path / "o")]) == 1
+    bad = _scenario_file(tmp_path, 'duration = 3.0\nplant = "linear"\n[controller]\ntype = "file"\nfile = "bad.json"\n'
+                         '[actuator]\nsaturation = false\n', "unstable.toml")
+    assert main(["run", bad, good, "--out", str(tmp_path / "o")]) == 1
     assert (tmp_path / "o" / "good" / "metrics.json").is_file()
-    assert not (tmp_path / "o" / "short").exists()
-    assert "FAILED" in capsys.readouterr().out
+    assert not (tmp_path / "o" / "unstable").exists()
+    out = capsys.readouterr().out
+    assert "FAILED" in out and "diverged" in out
+
+
+def test_a_bad_scenario_is_refused_before_any_run(tmp_path, capsys):
+    good = _scenario_file(tmp_path, 'duration = 0.6\nplant = "linear"\n[outputs]\nplots = false\n', "good.toml")
+    # a road shorter than the distance covered: found before anything runs, nothing written
+    short = _scenario_file(tmp_path, 'duration = 0.6\nplant = "linear"\n[road]\nlength = 1.0\n', "short.toml")
+    assert main(["run", good, short, "--out", str(tmp_path / "o")]) == 2
+    assert "road.length" in capsys.readouterr().err
+    assert list((tmp_path / "o").iterdir()) == []
 
 
 def test_shipped_scenario_runs_by_name(tmp_path):

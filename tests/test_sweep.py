@@ -119,3 +119,13 @@ def test_shipped_sweep_loads_by_name():
     sweep = load_sweep("controller_x_fault_x_delay")
     assert sweep.keys == ("scenario", "actuator.thrust_loss", "actuator.delay") and len(sweep.scenarios) == 27
     assert all(sc["plant"] == "physics" for sc in sweep.scenarios)
+
+
+def test_a_bad_combination_is_refused_before_any_run(tmp_path, capsys):
+    from testbed.cli import main
+
+    # 300 Hz is not a whole number of 1 ms physics steps: only the second combination is bad
+    spec = _spec(tmp_path, vary='"controller.rate_hz" = [1000.0, 300.0]\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    assert "controller period" in capsys.readouterr().err
+    assert not any((tmp_path / "out" / "s").glob("*/metrics.json"))

@@ -122,11 +122,7 @@ def simulate(
     steps = int(round(duration / dt))
     if steps < 1:
         raise TestbedError(f"duration {duration} s is shorter than one physics step ({dt} s)", "duration")
-    ratio = 1.0 / (controller_rate_hz * dt)
-    sample_every = int(round(ratio))
-    if sample_every < 1 or abs(ratio - sample_every) > 1e-6 * ratio:
-        raise TestbedError(f"the controller period 1/{controller_rate_hz:g} Hz must be a whole number of "
-                           f"physics steps of {dt:g} s", "controller_rate_hz")
+    sample_every = steps_per_sample(controller_rate_hz, dt)
     lin = quarter_car(vehicle, dva=dva, measured=measured, bearing=bearing)
     ctrl = controller if controller is not None else passive(lin.states)
     ctrl.check_plant(lin.states)
@@ -164,6 +160,16 @@ def simulate(
         # the accelerometer's own stream, so adding it leaves the controller's noise unchanged
         out["body_acc"] = out["body_acc"] + acc_noise * np.random.default_rng([seed, 1]).standard_normal(steps)
     return out
+
+
+def steps_per_sample(rate_hz: float, dt: float) -> int:
+    """Physics steps per controller sample; TestbedError unless ``1/rate_hz`` is a whole number of ``dt``."""
+    ratio = 1.0 / (rate_hz * dt)
+    sample_every = int(round(ratio))
+    if sample_every < 1 or abs(ratio - sample_every) > 1e-6 * ratio:
+        raise TestbedError(f"the controller period 1/{rate_hz:g} Hz must be a whole number of "
+                           f"physics steps of {dt:g} s", "controller_rate_hz")
+    return sample_every
 
 
 def _physics_plant(vehicle, road, opts, dva, states, distance, speed, start, bearing_du):
