@@ -168,6 +168,7 @@ def test_same_seed_writes_the_same_vehicle_file(tmp_path, capsys):
     (["--fitness", "magic"], "unknown fitness"),
     (["--road", "bump"], "needs an ISO road"),
     (["--params", "md,kt"], "--params"),
+    (["--params", "md,md"], "names a parameter twice"),
     (["--history", "h.txt"], "--history must end in"),
     (["--workers", "0"], "--workers must be"),
     (["--acc-norm", "-1"], "normaliser must be positive"),

@@ -62,6 +62,9 @@ def _parse_bounds(items: list[str], params: str) -> dict[str, tuple[float, float
     unknown = [n for n in names if n not in PARAMETERS]
     if unknown or not names:
         raise TestbedError(f"--params: unknown or empty {params!r}; accepted: {', '.join(PARAMETERS)}", "params")
+    if len(set(names)) != len(names):
+        raise TestbedError(f"--params: {params!r} names a parameter twice; each of {', '.join(PARAMETERS)} at most once",
+                           "params")
     bounds = dict(PAPER_BOUNDS)
     for item in items:
         name, sep, rest = item.partition("=")
