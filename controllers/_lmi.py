@@ -52,6 +52,19 @@ class LmiProblem:
     eps: cp.Parameter | None = None
     bound: cp.Parameter | None = None
 
+    def _compile(self, cons: list, g, mode: str, conditioning, variables: dict, tail: tuple = ()) -> None:
+        """Finish the problem. ``mode="min"``: minimise g. Otherwise g is a fixed parameter and the
+        smallest eigenvalue of ``conditioning`` is maximised. ``tail`` constraints come last."""
+        if mode == "min":
+            objective = cp.Minimize(g)
+            cons = [*cons, *tail]
+        else:
+            t = cp.Variable()
+            cons = [*cons, conditioning >> t * np.eye(conditioning.shape[0]), *tail]
+            objective = cp.Maximize(t)
+        self.g, self.vars = g, variables
+        self.problem = cp.Problem(objective, cons)
+
     def solve(self, eps: float | None = None, g: float | None = None, bound: float | None = None) -> Sdp:
         for param, value in ((self.eps, eps), (self.g, g), (self.bound, bound)):
             if value is not None:

@@ -85,18 +85,10 @@ class Problem(LmiProblem):
                 blk = sym(cp.bmat([[XI, np.sqrt(rho) * row.T], [np.sqrt(rho) * row, one]]))
                 self.blocks.append(blk)
                 cons.append(blk >> MARGIN * np.eye(2 * n + 1))
-        if mode == "min":
-            # The infimum sits at Y -> infinity (DESIGN.md section 3); a generous bound keeps
-            # Clarabel's iterates finite without moving the optimum measurably.
-            cons += [X << self.bound * I, Y << self.bound * I]
-            objective = cp.Minimize(g)
-        else:
-            t = cp.Variable()
-            cons += [XI >> t * np.eye(2 * n), X << self.bound * I, Y << self.bound * I]
-            objective = cp.Maximize(t)
-        self.g = g
-        self.vars = {"X": X, "Y": Y, "Ah": Ah, "Bh": Bh, "Ch": Ch}
-        self.problem = cp.Problem(objective, cons)
+        # The infimum sits at Y -> infinity (DESIGN.md section 3); a generous bound keeps
+        # Clarabel's iterates finite without moving the optimum measurably.
+        self._compile(cons, g, mode, XI, {"X": X, "Y": Y, "Ah": Ah, "Bh": Bh, "Ch": Ch},
+                      tail=(X << self.bound * I, Y << self.bound * I))
 
 
 def reconstruct(sp: ScaledPlant, values: dict, lm: float):

@@ -47,14 +47,7 @@ class Problem(LmiProblem):
                     cons.append(blk >> MARGIN * np.eye(n + 1))
                     self.blocks.append(blk)
         cons.append(Q << self.bound * np.eye(n))
-        if mode == "min":
-            objective = cp.Minimize(g)
-        else:
-            t = cp.Variable()
-            cons.append(Q >> t * np.eye(n))
-            objective = cp.Maximize(t)
-        self.g, self.vars = g, {"Q": Q, "W": W}
-        self.problem = cp.Problem(objective, cons)
+        self._compile(cons, g, mode, Q, {"Q": Q, "W": W})
 
 
 def gain(values: dict) -> np.ndarray:

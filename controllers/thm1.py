@@ -111,15 +111,7 @@ class Problem(LmiProblem):
             blk = sym(cp.bmat([[XI, sr * u.T], [sr * u, one]]))
             cons.append(blk >> MARGIN * np.eye(N2 + 1))
             self.blocks.append(blk)
-        if mode == "min":
-            objective = cp.Minimize(g)
-        else:
-            t = cp.Variable()
-            cons.append(XI >> t * np.eye(N2))
-            objective = cp.Maximize(t)
-        self.g = g
-        self.vars = {"X": X, "Y": Y, "Ah": Ah, "Ahd": Ahd, "Bh": Bh, "Ch": Ch}
-        self.problem = cp.Problem(objective, cons)
+        self._compile(cons, g, mode, XI, {"X": X, "Y": Y, "Ah": Ah, "Ahd": Ahd, "Bh": Bh, "Ch": Ch})
 
 
 def reconstruct(sp: ScaledPlant, values: dict, lm: float):
