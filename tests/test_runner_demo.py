@@ -12,6 +12,9 @@ from testbed.plant import quarter_car
 from testbed.recording import read_recording
 
 
+SF_OPTIONS = {"method": "sf", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
+              "rate_hz": 1000.0, "options": {}}
+
 def _fake_design(calls):
     def design(plant, method, lambda_range, constraints, **kwargs):
         calls.append((method, lambda_range, kwargs))
@@ -46,8 +49,7 @@ def test_damaged_cache_entry_is_designed_again(tmp_path, monkeypatch, vehicle):
     monkeypatch.setattr(controllers.design, "design", _fake_design(calls))
     monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path))
     plant = quarter_car(vehicle)
-    opts = {"method": "sf", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
-            "rate_hz": 1000.0, "options": {}}
+    opts = SF_OPTIONS
     runner.cached_design(plant, vehicle, opts)
     entry = next((tmp_path / "controllers").glob("sf-*.json"))
     entry.write_text("{ not json")
@@ -94,8 +96,7 @@ def test_changed_synthesis_code_invalidates_the_cache(tmp_path, monkeypatch, veh
     monkeypatch.setattr(controllers.design, "design", _fake_design(calls))
     monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path))
     plant = quarter_car(vehicle)
-    opts = {"method": "sf", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
-            "rate_hz": 1000.0, "options": {}}
+    opts = SF_OPTIONS
     runner.cached_design(plant, vehicle, opts)
     monkeypatch.setattr(runner, "_controllers_digest", lambda: "another version")
     runner.cached_design(plant, vehicle, opts)
