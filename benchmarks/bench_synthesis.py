@@ -1,15 +1,23 @@
 """Synthesis timings: cor1 and thm1 end to end (search, solves, reconstruction, certificate) and
-each certificate alone, with solver iterations, side by side in one run.
+each certificate alone, with solver iterations, side by side in one run; then the certificate's
+delay margins over the 61 fault levels, per-level sweep against the family path it uses.
 
-    python benchmarks/bench_synthesis.py
+    python benchmarks/bench_synthesis.py [--repeat 5]
 
 Targets on the 2-core CI machine: cor1 with constraints < 5 s, thm1 < 60 s, a certificate < 1 s.
+Certificate times are the median (and the range) of ``--repeat`` runs: the machine is shared.
 """
 
 from __future__ import annotations
 
+import argparse
+import statistics
 import time
 
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from controllers import analysis
 from controllers.certificate import verify
 from controllers.design import design
 from testbed.plant import quarter_car
@@ -18,23 +26,45 @@ from testbed.vehicle import load_vehicle
 
 TARGETS = {"cor1": 5.0, "thm1": 60.0, "sf": 5.0}
 CERT_TARGET = 1.0
+LAMBDA = (0.4, 1.0)
+
+
+def _times(f, repeat: int) -> list[float]:
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        out.append(time.perf_counter() - t0)
+    return out
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
     plant = quarter_car(load_vehicle())
-    rows = []
+    rows, designs = [], {}
     for name, kw in (("cor1", {}), ("sf", {}), ("thm1", {"delay": 0.005})):
         t0 = time.perf_counter()
-        r = design(plant, name, (0.4, 1.0), **kw)
+        r = design(plant, name, LAMBDA, **kw)
         total = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        verify(r.controller, plant, (0.4, 1.0), delay=kw.get("delay", 0.0))
-        cert = time.perf_counter() - t1
+        designs[name] = r.controller
+        cert = _times(lambda: verify(r.controller, plant, LAMBDA, delay=kw.get("delay", 0.0)), args.repeat)
+        med = statistics.median(cert)
         rows.append([name, total, TARGETS[name], total / TARGETS[name], r.info["iterations"], len(r.info["search"]),
-                     cert, cert / CERT_TARGET, r.gamma])
+                     med, f"{min(cert):.3f}-{max(cert):.3f}", med / CERT_TARGET, r.gamma])
     print(table(rows, ["design", "end-to-end s", "target s", "ratio", "solver iterations", "LMI solves (search)",
-                       "certificate s", "cert/target", "gamma"],
+                       "certificate s (median)", "range s", "cert/target", "gamma"],
                 title="synthesis on lambda in [0.4, 1] (Clarabel via cvxpy; ratio < 1 meets the target)"))
+
+    family = analysis.loop_family(plant, designs["thm1"])
+    lams = np.linspace(*LAMBDA, 61)
+    with threadpool_limits(1):
+        per_level = statistics.median(_times(lambda: [analysis.delay_margin(family.at(lam)) for lam in lams], 3))
+        fam = statistics.median(_times(lambda: analysis.delay_margins(family, lams), 3))
+    print(table([["per-level sweep (61 x 361 eigenproblems)", per_level, 1.0],
+                 ["family (one 25 x 25 pencil per phase)", fam, fam / per_level]],
+                ["thm1 delay margins, 61 levels", "s (median of 3)", "ratio"]))
 
 
 if __name__ == "__main__":

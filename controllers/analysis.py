@@ -1,73 +1,29 @@
 """Independent closed-loop analysis: no LMI, no solver; numpy/scipy linear algebra only.
 
-    cl = closed_loop(plant, controller, lam)     # the loop at one fault level, delay kept apart
+    cl = closed_loop(plant, controller, lam)     # the loop at one fault level (controllers.loop)
     hinf_norm(A, B, C, D)                       # Hamiltonian bisection (Boyd-Balakrishnan / Bruinsma-Steinbuch)
-    delay_margin(cl)                            # exact: Hamiltonian crossings (rank-one) or Chen-Gu-Nett (general)
+    delay_margin(cl)                            # exact delay margin (controllers.delay_margin)
     delay_hinf_norm(cl, tau)                    # frequency sweep of the delay system, refined locally
     energy_to_peak(cl, rows, tau)               # sup |r(t)| / ||w||_2 = ||r||_H2: Gramian (tau = 0) or sweep
+    sampled_loop(plant, c, lam, dt, D)          # exact ZOH of the sampled loop with a D-sample delay line
 
-Closed loop with one delay tau (paper eqs. 13-16; output feedback xbar = [x; xk], state
-feedback xbar = x)::
-
-    xbar' = A0 xbar + A1 xbar(t - tau) + Bw w
-    z1    = C0 xbar + C1d xbar(t - tau)
-    z2    = E0 xbar + E1 xbar(t - tau),    u = U1 xbar(t - tau)
-
-The actuator delays ``u`` (u = lambda u_d(t - tau)); for output feedback with ``Akd`` the
-controller state is delayed by the same tau, as in the paper's model (9), (13).
+The loop's notation (A0, A1, Bw, C0, C1d, E0, E1, U1) is :mod:`controllers.loop`'s.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from controllers.delay_margin import delay_margin, delay_margin_kronecker, delay_margins
 from controllers.law import Controller
+from controllers.loop import DelayResponse, Loop, closed_loop, loop_family, state_response
 from testbed.plant import LinearPlant
 
-
-@dataclasses.dataclass(frozen=True)
-class Loop:
-    A0: np.ndarray
-    A1: np.ndarray
-    Bw: np.ndarray
-    C0: np.ndarray
-    C1d: np.ndarray
-    E0: np.ndarray
-    E1: np.ndarray
-    U1: np.ndarray
-
-    @property
-    def A(self) -> np.ndarray:
-        """The delay-free closed loop."""
-        return self.A0 + self.A1
-
-
-def closed_loop(plant: LinearPlant, c: Controller, lam: float) -> Loop:
-    """The closed loop of ``plant`` and ``c`` at fault level ``lam`` (u = lam u_d)."""
-    c.check_plant(plant.states)
-    A, B1, B2, C1, D1, C2, D2 = plant.A, plant.B1, plant.B2, plant.C1, plant.D1, plant.C2, plant.D2
-    n = plant.n
-    if c.kind == "output_feedback":
-        nk = c.order
-        Cy = c.Cy
-        A0 = np.block([[A, np.zeros((n, nk))], [c.Bk @ Cy, c.Ak]])
-        A1 = np.block([[np.zeros((n, n)), lam * B2 @ c.Ck], [np.zeros((nk, n)), c.Akd]])
-        Bw = np.vstack([B1, np.zeros((nk, 1))])
-        zx = np.zeros((1, nk))
-        Kd = np.hstack([np.zeros((1, n)), lam * c.Ck])  # u as a function of xbar(t - tau)
-        C0 = np.hstack([C1, zx])
-        E0 = np.hstack([C2, np.zeros((C2.shape[0], nk))])
-    elif c.kind == "state_feedback":
-        A0, A1, Bw = A.copy(), lam * B2 @ c.K, B1.copy()
-        Kd, C0, E0 = lam * c.K, C1.copy(), C2.copy()
-    else:  # passive
-        A0, A1, Bw = A.copy(), np.zeros_like(A), B1.copy()
-        Kd, C0, E0 = np.zeros((1, n)), C1.copy(), C2.copy()
-    return Loop(A0=A0, A1=A1, Bw=Bw, C0=C0, C1d=D1 @ Kd, E0=E0, E1=D2 @ Kd, U1=Kd)
+__all__ = ["DelayResponse", "Loop", "closed_loop", "delay_hinf_norm", "delay_margin", "delay_margin_kronecker", "delay_margins",
+           "energy_to_peak", "frequency_grid", "hinf_norm", "loop_family", "max_real_pole", "sampled_loop",
+           "sampled_loops", "state_response"]
 
 
 def max_real_pole(A: np.ndarray) -> float:
@@ -94,7 +50,6 @@ def hinf_norm(A, B, C, D=None, rtol: float = 1e-7) -> tuple[float, float, float]
     vals = [_sigma_max(A, B, C, D, w) for w in cands]
     k = int(np.argmax(vals))
     lb, wpk = max(vals[k], float(np.linalg.svd(D, compute_uv=False)[0])), cands[k]
-    n = A.shape[0]
     for _ in range(60):
         g = lb * (1 + 2 * rtol)
         R = g * g * np.eye(D.shape[1]) - D.T @ D
@@ -117,120 +72,16 @@ def hinf_norm(A, B, C, D=None, rtol: float = 1e-7) -> tuple[float, float, float]
     return lb, lb * (1 + 2 * rtol), wpk
 
 
-def delay_margin(cl: Loop) -> float:
-    """Smallest delay tau >= 0 at which the loop loses stability (exact; inf if none).
-
-    The delay-free loop must be stable (caller checks). Rank-one delayed part (no Akd): the
-    crossings |L(jw)| = 1 of ``L(s) = U (sI - A0)^-1 b`` are the imaginary eigenvalues of one
-    Hamiltonian, ``tau = arg L(jw) mod 2 pi / w``. General (Akd): a root of
-    ``det(sI - A0 - z A1) = 0`` reaches ``s = jw`` with ``z = exp(-jw tau)`` on the unit circle, so
-    the crossings are the phases theta in [0, pi] at which ``A0 + exp(j theta) A1`` gains or loses
-    a right-half-plane eigenvalue: a 361-point (0.5 degree) sweep of theta counts them and bisection pins each
-    to machine precision (Chen-Gu-Nett's exact Kronecker test, :func:`delay_margin_kronecker`,
-    agrees and serves as its cross-check, but costs 0.1-0.5 s per fault level).
-    """
-    A0, A1 = cl.A0, cl.A1
-    if not np.any(A1):
-        return np.inf
-    U, s, Vt = np.linalg.svd(A1)
-    if s.size < 2 or s[1] <= 1e-12 * s[0]:
-        b, c = U[:, :1] * s[0], Vt[:1]
-        return _delay_margin_rank_one(A0, b, c)
-    return _delay_margin_phase_sweep(A0, A1)
-
-
-def _delay_margin_rank_one(A0, b, c) -> float:
-    n = A0.shape[0]
-    H = np.block([[A0, b @ b.T], [-c.T @ c, -A0.T]])
-    ev = np.linalg.eigvals(H)
-    scale = max(1.0, np.max(np.abs(ev)))
-    ws = ev.imag[(np.abs(ev.real) < 1e-7 * scale) & (ev.imag > 0)]
-    best = np.inf
-    for w in ws:
-        L = complex((c @ np.linalg.solve(1j * w * np.eye(n) - A0, b))[0, 0])
-        if abs(abs(L) - 1) > 1e-5:
-            continue
-        tau = np.mod(np.angle(L), 2 * np.pi) / w
-        best = min(best, tau)
-    return float(best)
-
-
-def _rhp_count(A0, A1, theta: np.ndarray) -> np.ndarray:
-    M = A0[None] + np.exp(1j * theta)[:, None, None] * A1[None]
-    return np.sum(np.linalg.eigvals(M).real > 0, axis=1)
-
-
-def _delay_margin_phase_sweep(A0, A1, points: int = 361) -> float:
-    theta = np.linspace(0.0, np.pi, points)
-    count = _rhp_count(A0, A1, theta)
-    best = np.inf
-    for k in np.nonzero(np.diff(count))[0]:
-        a, b = theta[k], theta[k + 1]
-        for _ in range(9):  # multisection on the count: 16 sub-intervals per step, to ~1e-13 rad
-            sub = np.linspace(a, b, 17)
-            change = np.nonzero(np.diff(_rhp_count(A0, A1, sub)))[0]
-            if change.size == 0:
-                break
-            a, b = sub[change[0]], sub[change[0] + 1]
-        th = 0.5 * (a + b)
-        ev = np.linalg.eigvals(A0 + np.exp(1j * th) * A1)
-        s = ev[np.argmin(np.abs(ev.real))]
-        w = s.imag
-        if abs(w) < 1e-12:
-            continue
-        # z = exp(j theta) = exp(-j w tau); for w < 0 the conjugate root crosses at -w with phase -theta
-        tau = np.mod(-th, 2 * np.pi) / w if w > 0 else np.mod(th, 2 * np.pi) / -w
-        best = min(best, tau)
-    return float(best)
-
-
-def delay_margin_kronecker(cl: Loop) -> float:
-    """Chen-Gu-Nett (1995) exact delay margin by a quadratic eigenvalue problem of size 2 n^2."""
-    return _delay_margin_kronecker(cl.A0, cl.A1)
-
-
-def _delay_margin_kronecker(A0, A1) -> float:
-    n = A0.shape[0]
-    I = np.eye(n)
-    P2, P1, P0 = np.kron(A1, I), np.kron(A0, I) + np.kron(I, A0), np.kron(I, A1)
-    N2 = n * n
-    Z, In = np.zeros((N2, N2)), np.eye(N2)
-    lhs = np.block([[Z, In], [-P0, -P1]])
-    rhs = np.block([[In, Z], [Z, P2]])
-    zs = scipy.linalg.eigvals(lhs, rhs)
-    zs = zs[np.isfinite(zs)]
-    zs = zs[np.abs(np.abs(zs) - 1) < 1e-6]
-    best = np.inf
-    for z in zs:
-        z = z / abs(z)
-        ev = np.linalg.eigvals(A0 + z * A1)
-        scale = max(1.0, np.max(np.abs(ev)))
-        for s in ev[np.abs(ev.real) < 1e-6 * scale]:
-            w = s.imag
-            if abs(w) < 1e-12:
-                continue
-            zz = z if w > 0 else np.conj(z)
-            tau = np.mod(-np.angle(zz), 2 * np.pi) / abs(w)
-            best = min(best, tau)
-    return float(best)
-
-
-def _state_response(cl: Loop, tau: float, w: np.ndarray):
-    """xbar(jw) per unit w and the delay factor e^{-jw tau}, batched over w: shapes (N, n), (N,)."""
-    n = cl.A0.shape[0]
-    e = np.exp(-1j * w * tau)
-    M = 1j * w[:, None, None] * np.eye(n) - cl.A0[None] - e[:, None, None] * cl.A1[None]
-    return np.linalg.solve(M, np.broadcast_to(cl.Bw, (w.size, n, 1)))[:, :, 0], e
-
-
 def _outputs(X, e, C0, Cd) -> np.ndarray:
     """|(C0 + e Cd) xbar| for every frequency and output row: shape (N, rows)."""
     return np.abs(X @ C0.T + e[:, None] * (X @ Cd.T))
 
 
-def _grid(cl: Loop) -> np.ndarray:
-    fast = max(10.0, np.max(np.abs(np.linalg.eigvals(cl.A0))), np.max(np.abs(np.linalg.eigvals(cl.A))))
-    # four decades above the fastest pole: outputs with a 1/w roll-off (tyre force) need the tail
+def frequency_grid(*loops: Loop) -> np.ndarray:
+    """The sweep grid (rad/s) for one loop or a family of loops: 3000 log-spaced points from
+    1e-3 rad/s to four decades above the fastest pole of any of them (delay-free or A0), so
+    outputs with a 1/w roll-off (tyre force) keep their tail."""
+    fast = max([10.0] + [float(np.max(np.abs(np.linalg.eigvals(M)))) for cl in loops for M in (cl.A0, cl.A)])
     return np.logspace(-3, np.log10(fast) + 4, 3000)
 
 
@@ -238,18 +89,18 @@ def delay_hinf_norm(cl: Loop, tau: float, X=None, e=None, w=None) -> tuple[float
     """Peak gain w -> z1 of the delay system at ``tau``: dense log sweep, then local refinement.
 
     Valid only if the loop is stable at ``tau`` (caller checks with :func:`delay_margin`).
-    ``X, e, w`` may pass a response already computed by :func:`_state_response` on ``w``.
+    ``X, e, w`` may pass a response already computed by :func:`state_response` on ``w``.
     Returns (norm, peak frequency rad/s).
     """
     if X is None:
-        w = _grid(cl)
-        X, e = _state_response(cl, tau, w)
+        w = frequency_grid(cl)
+        X, e = state_response(cl, tau, w)
     g = _outputs(X, e, cl.C0, cl.C1d)[:, 0]
     k = int(np.argmax(g))
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
 
     def neg_gain(x: float) -> float:
-        Xi, ei = _state_response(cl, tau, np.array([x]))
+        Xi, ei = state_response(cl, tau, np.array([x]))
         return -_outputs(Xi, ei, cl.C0, cl.C1d)[0, 0]
 
     res = scipy.optimize.minimize_scalar(neg_gain, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10 * hi})
@@ -272,8 +123,8 @@ def energy_to_peak(cl: Loop, rows: np.ndarray, rows_d: np.ndarray, tau: float = 
         Cr = rows + rows_d
         return np.sqrt(np.clip(np.einsum("ij,jk,ik->i", Cr, W, Cr), 0.0, None))
     if X is None:
-        w = _grid(cl)
-        X, e = _state_response(cl, tau, w)
+        w = frequency_grid(cl)
+        X, e = state_response(cl, tau, w)
     G = _outputs(X, e, rows, rows_d)
     head = G[0] ** 2 * w[0]  # [0, w0]: flat continuation
     return np.sqrt((np.trapezoid(G ** 2, w, axis=0) + head) / np.pi)

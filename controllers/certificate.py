@@ -26,9 +26,9 @@ levels evenly spaced on [lo, hi] (both ends included):
 from __future__ import annotations
 
 import math
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from controllers import analysis
 from controllers.law import DEFAULT_RATE_HZ, Controller
@@ -63,13 +63,6 @@ def check_delay(delay: float, mu: float = 0.0) -> tuple[float, float]:
     return float(delay), float(mu)
 
 
-def _per_level(fn, count: int) -> list:
-    """``[fn(0), ..., fn(count - 1)]`` on two threads: the fault levels are independent and their
-    cost is LAPACK work that releases the GIL (1.85 x measured on 2 cores). Order is kept."""
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        return list(pool.map(fn, range(count)))
-
-
 def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay: float | None = None,
            rate_hz: float | None = None, n_grid: int = MIN_GRID, rho: float | None = None,
            gamma: float | None = None) -> dict:
@@ -78,6 +71,13 @@ def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay:
     Defaults come from ``controller.design`` (lambda_range, delay, rho, rate_hz; else
     :data:`controllers.law.DEFAULT_RATE_HZ`) and ``controller.gamma``.
     """
+    # The matrices are 12 x 12 to 42 x 42: a second BLAS thread only adds contention (measured
+    # on 2 cores: 0.71 s against 1.04 s for thm1; threads over the fault levels were slower too).
+    with threadpool_limits(1):
+        return _verify(controller, plant, lambda_range, delay, rate_hz, n_grid, rho, gamma)
+
+
+def _verify(controller, plant, lambda_range, delay, rate_hz, n_grid, rho, gamma) -> dict:
     design = controller.design or {}
     lo, hi = check_interval(lambda_range if lambda_range is not None else design.get("lambda_range", (1.0, 1.0)))
     delay, _ = check_delay(float(delay if delay is not None else design.get("delay", 0.0)))
@@ -90,7 +90,8 @@ def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay:
     claimed = gamma if gamma is not None else controller.gamma
     controller.check_plant(plant.states)
     lams = np.linspace(lo, hi, n_grid) if hi > lo else np.array([lo])
-    loops = [analysis.closed_loop(plant, controller, lam) for lam in lams]
+    family = analysis.loop_family(plant, controller)
+    loops = [family.at(lam) for lam in lams]
 
     checks: dict[str, dict] = {}
     poles = np.array([analysis.max_real_pole(cl.A) for cl in loops])
@@ -106,7 +107,8 @@ def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay:
                       "worst_norm": worst, "at_lambda": float(lams[k]), "gamma_claimed": claimed,
                       "method": "Hamiltonian bisection (Bruinsma-Steinbuch), upper bound"}
 
-    margins = np.array(_per_level(lambda i: analysis.delay_margin(loops[i]) if poles[i] < 0 else 0.0, len(loops)))
+    margins = np.zeros(lams.size)
+    margins[poles < 0] = analysis.delay_margins(family, lams[poles < 0])
     k = int(np.argmin(margins))
     checks["delay_margin"] = {"passed": bool(stable and margins[k] > delay), "min_margin_s": float(margins[k]),
                               "at_lambda": float(lams[k]), "design_delay_s": delay,
@@ -116,18 +118,18 @@ def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay:
     if delay > 0:
         delays.append(delay)
         ok_delay = checks["delay_margin"]["passed"]
-        responses = [(analysis._grid(cl),) for cl in loops] if ok_delay else []
-        responses = _per_level(lambda i: (responses[i][0], *analysis._state_response(loops[i], delay, responses[i][0])),
-                               len(responses))
-        dn = (_per_level(lambda i: analysis.delay_hinf_norm(loops[i], delay, X=responses[i][1], e=responses[i][2],
-                                                            w=responses[i][0])[0], len(loops))
-              if ok_delay else [np.inf] * len(loops))
-        half = (_per_level(lambda i: analysis.delay_hinf_norm(loops[i], delay / 2)[0], len(loops))
-                if ok_delay else [np.inf] * len(loops))
+        w = analysis.frequency_grid(*loops)
+        if ok_delay:
+            full, half = (analysis.DelayResponse(family, tau, w) for tau in (delay, delay / 2))
+            responses = [(w, *full.at(lam)) for lam in lams]
+            dn = [analysis.delay_hinf_norm(cl, delay, X, e, w=w)[0] for cl, (_, X, e) in zip(loops, responses)]
+            dh = [analysis.delay_hinf_norm(cl, delay / 2, *half.at(lam), w=w)[0] for cl, lam in zip(loops, lams)]
+        else:
+            dn = dh = [np.inf] * len(loops)
         k = int(np.argmax(dn))
-        within = ok_delay and (claimed is None or max(max(dn), max(half)) <= claimed * (1 + SWEEP_RTOL))
+        within = ok_delay and (claimed is None or max(max(dn), max(dh)) <= claimed * (1 + SWEEP_RTOL))
         checks["hinf_delay"] = {"passed": bool(within), "worst_norm": float(dn[k]), "at_lambda": float(lams[k]),
-                                "delay_s": delay, "worst_norm_half_delay": float(max(half)),
+                                "delay_s": delay, "worst_norm_half_delay": float(max(dh)),
                                 "gamma_claimed": claimed, "method": "dense frequency sweep, locally refined"}
 
     g_energy = claimed if claimed is not None else max(worst, checks.get("hinf_delay", {}).get("worst_norm", 0.0))

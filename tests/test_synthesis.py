@@ -203,7 +203,11 @@ def test_cli_verify_fails_a_destabilising_hand_written_controller(tmp_path, vehi
 
 
 def test_thm1_delay_margin_phase_sweep_agrees_with_kronecker_test(thm1, plant):
-    # Akd != 0: the certificate's phase sweep against Chen-Gu-Nett's exact Kronecker eigenproblem
-    for lam in LAM:
+    # Akd != 0: the certificate's phase sweep (per loop, and over the family of fault levels as the
+    # certificate runs it) against Chen-Gu-Nett's exact Kronecker eigenproblem
+    family = analysis.loop_family(plant, thm1.controller)
+    for lam, fast in zip(LAM, analysis.delay_margins(family, LAM)):
         cl = analysis.closed_loop(plant, thm1.controller, lam)
-        assert analysis.delay_margin(cl) == pytest.approx(analysis.delay_margin_kronecker(cl), rel=1e-6)
+        exact = analysis.delay_margin_kronecker(cl)
+        assert analysis.delay_margin(cl) == pytest.approx(exact, rel=1e-6)
+        assert fast == pytest.approx(exact, rel=1e-6)

@@ -142,7 +142,7 @@ class PhysicsPlant:
         self.steps = road_h.size - 1
         self.contact = options.tyre == "contact"
         self.data = mujoco.MjData(model)
-        m, d = model, self.data
+        m = model
         self._h = np.ascontiguousarray(road_h, dtype=float)
         self._rate = np.diff(self._h) / self.dt
         self._x = distance
@@ -209,7 +209,7 @@ class PhysicsPlant:
         patch's vertical acceleration zero at t = 0 (a few tenths of a micrometre).
         """
         m, d = self.model, self.data
-        iw, ip = self._jq["wheel_z"], self._jq["tyre_spring"]
+        iw = self._jq["wheel_z"]
         vw, vp = self._jv["wheel_z"], self._jv["tyre_spring"]
         q0 = float(d.qpos[iw])
         lo, hi = 0.0, 1e-4
