@@ -3,6 +3,8 @@
 A command module provides ``register(subparsers)``, which adds its parser and sets
 ``func`` to a callable ``func(args) -> int | None`` (the exit code; None means 0).
 User errors are :class:`testbed.errors.TestbedError`: printed as ``error: ...``, exit 2.
+Ctrl-C exits 130 and SIGTERM 143, both after the same cleanup: no temporary file or run
+folder is left behind.
 """
 
 from __future__ import annotations
@@ -10,7 +12,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 
 from testbed import __version__
 from testbed.errors import TestbedError
@@ -31,13 +35,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so every ``finally`` and cleanup handler runs."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    own = threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    if own:  # not when a host program has its own handler
+        signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _run(args)
+    finally:
+        if own:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _run(args) -> int:
     try:
         code = args.func(args)
     except TestbedError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

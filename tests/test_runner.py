@@ -1,6 +1,10 @@
 """The headless runner and `testbed run`: run folders, determinism, verdicts, bad input."""
 
 import json
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -108,6 +112,24 @@ def test_interrupted_run_leaves_no_folder(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         run_scenario(scenario_from_dict(SHORT, source="s.toml"), tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_stops_a_run_cleanly_with_exit_143(tmp_path):
+    # kill PID (a job runner's timeout, a batch system) must clean up as Ctrl-C does
+    (tmp_path / "long.toml").write_text('duration = 600.0\nplant = "physics"\n[road]\ntype = "iso"\n'
+                                       '[outputs]\nplots = false\n')
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "testbed.cli", "run", str(tmp_path / "long.toml"),
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(out.glob(".long.tmp-*")) and proc.poll() is None:
+        time.sleep(0.02)
+    assert list(out.glob(".long.tmp-*")), "the run never started its folder"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and "terminated" in err
+    assert list(out.iterdir()) == []  # neither a run folder nor a temporary one
 
 
 def test_unwritable_output_folder_is_a_testbed_error(tmp_path):
