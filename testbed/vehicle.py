@@ -7,7 +7,7 @@ reads the quarter car from a :class:`Vehicle`; no parameter is typed twice.
     v = load_vehicle("my_car.toml")    # a user's own file, same schema
     v.ks, v.limits.zmax, v.static_tyre_load(dva=True)
 
-Schema (all values SI and strictly positive; every key required, no others):
+Schema (all values SI, each within the range :data:`SCHEMA` states; every key required, no others):
 ``[mass] ms mu md``, ``[suspension] ks cs``, ``[dva] kd cd``, ``[tyre] kt``,
 ``[limits] zmax umax Fmax``, ``[environment] g``, plus a top-level ``name``.
 The IWM-EV variant (motor rigid on the wheel) is not a second file: it is the
@@ -23,29 +23,40 @@ from pathlib import Path
 from testbed.errors import TestbedError
 from testbed.tomlfile import parse_toml, read_toml
 
-#: section -> key -> (meaning, unit). The single source of the schema.
-SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
+#: section -> key -> (meaning, unit, lowest, highest accepted). The single source of the schema.
+#: The ranges are wide (a light quadricycle's corner to a loaded truck's) and only catch
+#: slips: a value in grams, a missing exponent, a damper rate typed as its stiffness.
+SCHEMA: dict[str, dict[str, tuple[str, str, float, float]]] = {
     "mass": {
-        "ms": ("sprung mass", "kg"),
-        "mu": ("unsprung mass (tyre and rim)", "kg"),
-        "md": ("in-wheel motor mass", "kg"),
+        "ms": ("sprung mass", "kg", 20.0, 1e4),
+        "mu": ("unsprung mass (tyre and rim)", "kg", 2.0, 2000.0),
+        "md": ("in-wheel motor mass", "kg", 0.5, 1000.0),
     },
     "suspension": {
-        "ks": ("suspension stiffness", "N/m"),
-        "cs": ("suspension damping", "N s/m"),
+        "ks": ("suspension stiffness", "N/m", 1e3, 1e7),
+        "cs": ("suspension damping", "N s/m", 10.0, 1e6),
     },
     "dva": {
-        "kd": ("motor mount stiffness", "N/m"),
-        "cd": ("motor mount damping", "N s/m"),
+        "kd": ("motor mount stiffness", "N/m", 1e3, 1e8),
+        "cd": ("motor mount damping", "N s/m", 1.0, 1e6),
     },
-    "tyre": {"kt": ("tyre vertical stiffness", "N/m")},
+    "tyre": {"kt": ("tyre vertical stiffness", "N/m", 1e4, 1e8)},
     "limits": {
-        "zmax": ("suspension stroke limit", "m"),
-        "umax": ("actuator force limit", "N"),
-        "Fmax": ("motor-bearing dynamic force limit", "N"),
+        "zmax": ("suspension stroke limit", "m", 1e-3, 1.0),
+        "umax": ("actuator force limit", "N", 1.0, 1e6),
+        "Fmax": ("motor-bearing dynamic force limit", "N", 1.0, 1e7),
     },
-    "environment": {"g": ("gravitational acceleration", "m/s^2")},
+    "environment": {"g": ("gravitational acceleration", "m/s^2", 1.0, 30.0)},
 }
+
+
+def accepted_range(key: str) -> tuple[float, float]:
+    """(lowest, highest) accepted value of a vehicle parameter, e.g. ``accepted_range("md")``."""
+    section = _section_of(key)
+    if section is None:
+        raise TestbedError(f"unknown vehicle parameter {key!r}; accepted: {_all_keys()}", key)
+    return SCHEMA[section][key][2:]
+
 
 SHIPPED = "shao2019"
 
@@ -104,7 +115,7 @@ class Vehicle:
         data = self.to_dict()
         for section, keys in SCHEMA.items():
             lines += ["", f"[{section}]"]
-            for key, (meaning, unit) in keys.items():
+            for key, (meaning, unit, *_) in keys.items():
                 lines.append(f"{key} = {data[section][key]!r}  # {meaning}, {unit}")
         return "\n".join(lines) + "\n"
 
@@ -147,7 +158,7 @@ def vehicle_from_dict(data: dict, source: str = "<dict>") -> Vehicle:
                 + ", ".join(keys),
                 f"{section}.{extra[0]}",
             )
-        for key, (meaning, unit) in keys.items():
+        for key, (meaning, unit, lo, hi) in keys.items():
             field = f"{section}.{key}"
             if key not in table:
                 raise TestbedError(f"{source}: missing {field} ({meaning}, {unit})", field)
@@ -156,9 +167,9 @@ def vehicle_from_dict(data: dict, source: str = "<dict>") -> Vehicle:
                 raise TestbedError(
                     f"{source}: {field} must be a number in {unit}, got {value!r}", field
                 )
-            if not value > 0 or value == float("inf"):
+            if not lo <= value <= hi:
                 raise TestbedError(
-                    f"{source}: {field} ({meaning}) must be positive and finite, got {value!r} {unit}",
+                    f"{source}: {field} ({meaning}) = {value!r} {unit} is out of range; accepted: {lo:g} to {hi:g} {unit}",
                     field,
                 )
             values[key] = float(value)

@@ -87,7 +87,8 @@ def test_bad_weights_are_refused(vehicle, lyapunov, weights):
 
 
 @pytest.mark.parametrize("bounds, match", [({"ks": (50000.0, 30000.0)}, "inverted"), ({"ks": (3e4, 3e4)}, "empty"),
-                                           ({"kt": (1.0, 2.0)}, "unknown"), ({"md": (-1.0, 2.0)}, "positive"), ({}, "no parameter")])
+                                           ({"kt": (1.0, 2.0)}, "unknown"), ({"md": (-1.0, 2.0)}, "positive"), ({}, "no parameter"),
+                                           ({"md": (20.0, 5000.0)}, "range a vehicle file accepts: 0.5 to 1000")])
 def test_bad_bounds_are_refused(bounds, match):
     with pytest.raises(TestbedError, match=match):
         check_bounds(bounds)

@@ -59,13 +59,28 @@ def test_unknown_section_is_refused(vehicle):
         vehicle_from_dict(data)
 
 
-@pytest.mark.parametrize("value", [0.0, -350.0, float("inf")])
-def test_non_positive_mass_is_refused(vehicle, value):
+@pytest.mark.parametrize("value", [0.0, -350.0, float("inf"), float("nan"), 1e-30, 0.35, 3.5e5])
+def test_out_of_range_mass_is_refused_with_the_accepted_range(vehicle, value):
+    # 0.35: tonnes typed for kg; 3.5e5: grams
     data = _data(vehicle)
     data["mass"]["ms"] = value
-    with pytest.raises(TestbedError, match=r"mass\.ms .* must be positive") as err:
+    with pytest.raises(TestbedError, match=r"mass\.ms \(sprung mass\) = .* kg is out of range; accepted: 20 to "
+                                           r"10000 kg") as err:
         vehicle_from_dict(data)
     assert err.value.field == "mass.ms"
+
+
+def test_every_range_holds_the_shipped_car_and_the_paper_pso_box(vehicle):
+    from testbed import paper
+    from testbed.vehicle import SCHEMA, accepted_range
+
+    flat = vehicle.to_dict()
+    for section, keys in SCHEMA.items():
+        for key, (_, _, lo, hi) in keys.items():
+            assert 0 < lo <= flat[section][key] <= hi
+    for key, (lo, hi) in paper.PSO_BOUNDS.items():
+        alo, ahi = accepted_range(key)
+        assert alo <= lo and hi <= ahi
 
 
 def test_non_numeric_value_is_refused(vehicle):
@@ -84,7 +99,7 @@ def test_malformed_toml_is_refused(tmp_path):
 
 def test_replace_revalidates(vehicle):
     assert vehicle.replace(ks=40000.0, zmax=0.08).ks == 40000.0
-    with pytest.raises(TestbedError, match="must be positive"):
+    with pytest.raises(TestbedError, match="dva.kd .* out of range"):
         vehicle.replace(kd=-1.0)
     with pytest.raises(TestbedError, match="unknown vehicle parameter"):
         vehicle.replace(kz=1.0)

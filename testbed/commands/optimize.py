@@ -22,7 +22,7 @@ from testbed.road import ISORoad, parse_road
 from testbed.vehicle import SCHEMA, load_vehicle
 
 FITNESS_CHOICES = ("lyapunov", "linear", "physics")
-_UNITS = {k: unit for keys in SCHEMA.values() for k, (_, unit) in keys.items()}
+_UNITS = {k: unit for keys in SCHEMA.values() for k, (_, unit, *_) in keys.items()}
 _TERM_UNITS = {"body_acc": "m/s^2", "susp_defl": "m", "dynamic_tyre_load": "N", "bearing_force": "N"}
 
 

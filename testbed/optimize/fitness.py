@@ -46,7 +46,7 @@ from testbed.linsim import simulate
 from testbed.plant import quarter_car
 from testbed.random_response import stationary_rms
 from testbed.road import Bump, ISORoad, Road
-from testbed.vehicle import Vehicle
+from testbed.vehicle import Vehicle, accepted_range
 
 #: searched parameters, in the order of eq. (23)'s vector X_gbest.
 PARAMETERS = ("md", "kd", "cd", "ks", "cs")
@@ -89,6 +89,10 @@ def check_bounds(bounds: Mapping[str, tuple[float, float]]) -> dict[str, tuple[f
             raise TestbedError(
                 f"bounds of {name} are empty or inverted: [{lo}, {hi}] (lower must be < upper)", f"bounds.{name}"
             )
+        alo, ahi = accepted_range(name)
+        if lo < alo or hi > ahi:
+            raise TestbedError(f"bounds of {name} [{lo:g}, {hi:g}] leave the range a vehicle file accepts: "
+                               f"{alo:g} to {ahi:g}", f"bounds.{name}")
         out[name] = (lo, hi)
     return {name: out[name] for name in PARAMETERS if name in out}
 
