@@ -71,11 +71,13 @@ def test_state_matrices_match_second_order_model(vehicle, dva):
 def test_eigenvalues_match_undamped_generalised_problem_when_damping_removed(vehicle):
     from scipy.linalg import eigh
 
-    v = vehicle.replace(cs=1e-9, cd=1e-9)
+    # the least damping a vehicle file accepts: damping ratios <= 1.6e-3, so the damped
+    # frequencies sit within zeta^2 ~ 3e-6 of the undamped ones
+    v = vehicle.replace(cs=10.0, cd=1.0)
     M, _, K, _, _ = _second_order_model(v, True)
     w2 = eigh(K, M, eigvals_only=True)
     lam = np.linalg.eigvals(quarter_car(v).A)
-    np.testing.assert_allclose(np.sort(np.abs(lam.imag))[::2], np.sqrt(w2), rtol=1e-6)
+    np.testing.assert_allclose(np.sort(np.abs(lam.imag))[::2], np.sqrt(w2), rtol=1e-5)
 
 
 def test_body_acceleration_output_equals_second_state_derivative(vehicle):
@@ -126,13 +128,19 @@ def test_limits_follow_vehicle(vehicle):
 
 from hypothesis import given, settings, strategies as st
 
-_positive = st.floats(min_value=0.05, max_value=20.0)
+_KEYS = ("ms", "mu", "md", "ks", "cs", "kd", "cd", "kt")
 
 
 @settings(max_examples=60, deadline=None)
-@given(scale=st.lists(_positive, min_size=8, max_size=8), dva=st.booleans())
-def test_any_positive_passive_car_is_asymptotically_stable(vehicle, scale, dva):
-    keys = ("ms", "mu", "md", "ks", "cs", "kd", "cd", "kt")
-    car = vehicle.replace(**{k: getattr(vehicle, k) * s for k, s in zip(keys, scale)})
+@given(fractions=st.tuples(*(st.floats(min_value=0.0, max_value=1.0) for _ in _KEYS)), dva=st.booleans())
+def test_any_accepted_passive_car_is_asymptotically_stable(vehicle, fractions, dva):
+    # anywhere in the accepted ranges (log-uniform), not just near the shipped car
+    from testbed.vehicle import accepted_range
+
+    values = {}
+    for key, f in zip(_KEYS, fractions):
+        lo, hi = accepted_range(key)
+        values[key] = float(np.clip(lo * (hi / lo) ** f, lo, hi))
+    car = vehicle.replace(**values)
     # a passive damped chain of masses on a tyre spring has no neutral or unstable mode
     assert np.max(np.linalg.eigvals(quarter_car(car, dva=dva).A).real) < 0
