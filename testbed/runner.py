@@ -111,7 +111,7 @@ def preflight(sc: Scenario) -> None:
         _check_road_length(sc)
         physics = physics_options(sc)
         if "physics" in sc.plants:
-            physics.validate()
+            physics.validate(vehicle, sc["vehicle.dva"])
         sim.steps_per_sample(sc["controller.rate_hz"], physics.dt)
         if sc["controller.type"] in ("file", "reference"):
             controller_of(sc, vehicle, plant)

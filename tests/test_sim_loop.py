@@ -132,6 +132,24 @@ def test_too_coarse_step_or_spacing_is_refused_with_the_limit(vehicle, bump, opt
     assert e.value.field == field
 
 
+def test_step_limit_scales_with_the_vehicles_fastest_mode(vehicle, bump):
+    from mjcf import MAX_DT, MAX_OMEGA_DT
+    from testbed.sim.physics import max_step
+
+    for tyre in ("force", "contact"):  # on the shipped car the omega rule is the measured limit
+        opts = PhysicsOptions(tyre=tyre, dt=1e-4)
+        _, omega = max_step(vehicle, True, opts)
+        assert MAX_OMEGA_DT[tyre] / omega == pytest.approx(MAX_DT[tyre], rel=0.01)
+    stiff = vehicle.replace(kt=4e6, mu=10.0)  # wheel hop ~600 rad/s: 1 ms is omega dt ~ 0.6
+    limit, omega = max_step(stiff, True, PhysicsOptions())
+    assert omega > 500 and limit < 3e-4
+    with pytest.raises(TestbedError, match=r"too coarse for this vehicle: its fastest mode is .* rad/s") as e:
+        simulate(stiff, bump, SPEED, 0.1)
+    assert e.value.field == "physics.dt"
+    simulate(stiff, bump, SPEED, 0.1, plant="linear")  # the exact linear twin has no step limit
+    simulate(stiff, bump, SPEED, 0.1, physics=PhysicsOptions(dt=2e-4))
+
+
 def test_controller_period_not_a_whole_number_of_steps_is_refused(vehicle, bump):
     with pytest.raises(TestbedError, match="whole number") as e:
         simulate(vehicle, bump, SPEED, 0.1, controller_rate_hz=300.0)

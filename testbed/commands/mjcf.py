@@ -47,7 +47,7 @@ def run(args) -> None:
         raise TestbedError(f"--length must be positive, got {args.length}", "length")
     dt = args.dt if args.dt is not None else DEFAULT_DT[args.tyre]
     opts = PhysicsOptions(tyre=args.tyre, dt=dt, hfield_spacing=args.hfield_spacing, bump_stops=args.bump_stops)
-    opts.validate()
+    opts.validate(vehicle, not args.no_dva)
     hf = HField.from_profile(road.profile(args.length), 0.0, args.length, opts.hfield_spacing)
     model = compile_model(vehicle, hf, not args.no_dva, opts)
     paths = write_model(Path(args.out), vehicle, hf, not args.no_dva, opts, speed=speed_ms(args.speed_kmh))

@@ -113,7 +113,7 @@ def simulate(
     if plant not in PLANTS:
         raise TestbedError(f"unknown plant {plant!r}; accepted: {', '.join(PLANTS)}", "plant")
     opts = physics or PhysicsOptions()
-    opts.validate()
+    opts.validate(vehicle if plant == "physics" else None, dva)
     dt = float(opts.dt)
     for field, value, unit in (("speed", speed, "m/s"), ("duration", duration, "s"),
                                ("controller_rate_hz", controller_rate_hz, "Hz")):

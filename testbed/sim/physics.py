@@ -19,7 +19,8 @@ Tyre models (``PhysicsOptions.tyre``):
   ``dt <= 1e-4`` s (it chatters at 1e-3; at 2e-4 a saturating controller sees 5 % errors). The carriage is then held kinematically on its path.
 
 Refused (TestbedError, limits stated): ``dt`` above :data:`MAX_DT` or hfield spacing above
-:data:`MAX_SPACING` for the tyre model. Divergence (a MuJoCo warning, a non-finite state or a
+:data:`MAX_SPACING` for the tyre model, or ``dt`` too coarse for the vehicle's fastest mode
+(:func:`max_step`). Divergence (a MuJoCo warning, a non-finite state or a
 deflection beyond :data:`DIVERGED_M`) stops the run with the time and the quantity.
 
 Outputs per step ``k`` come from the sensors, which after ``mj_step`` still describe ``t_k``
@@ -41,7 +42,7 @@ import numpy as np
 from testbed.errors import TestbedError
 from testbed.vehicle import Vehicle
 
-from mjcf import MAX_DT, MAX_SPACING, TYRE_MODELS  # noqa: F401 (re-exported: the tyre models' limits)
+from mjcf import MAX_DT, MAX_OMEGA_DT, MAX_SPACING, TYRE_MODELS  # noqa: F401 (re-exported: the tyre models' limits)
 
 DIVERGED_M = 1e3  # m; a deflection this large is a diverged run, not a car
 _BAD = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADCTRL")
@@ -86,7 +87,17 @@ class PhysicsOptions:
     tyre_radius: float | None = None
     contact_patch_mass: float = 0.25
 
-    def validate(self) -> None:
+    def validate(self, vehicle: Vehicle | None = None, dva: bool = True) -> None:
+        """Refuse bad options; with ``vehicle``, also a step too coarse for its fastest mode."""
+        self._validate_alone()
+        if vehicle is not None:
+            limit, omega = max_step(vehicle, dva, self)
+            if self.dt > limit * (1 + 1e-9):
+                raise TestbedError(f"physics.dt = {self.dt:g} s is too coarse for this vehicle: its fastest mode is "
+                                   f"{omega:.4g} rad/s, so at most {limit:.3g} s (omega dt <= "
+                                   f"{MAX_OMEGA_DT[self.tyre]:g} for the {self.tyre} tyre)", "physics.dt")
+
+    def _validate_alone(self) -> None:
         if self.tyre not in TYRE_MODELS:
             raise TestbedError(f"unknown tyre model {self.tyre!r}; accepted: {', '.join(TYRE_MODELS)}",
                                "physics.tyre")
@@ -104,6 +115,20 @@ class PhysicsOptions:
                                "physics.tyre_radius")
         if not isinstance(self.bump_stops, bool):
             raise TestbedError("physics.bump_stops must be true or false", "physics.bump_stops")
+
+
+def max_step(vehicle: Vehicle, dva: bool, options: PhysicsOptions) -> tuple[float, float]:
+    """(largest physics step in s, fastest mode in rad/s) for ``vehicle`` with ``options.tyre``.
+
+    The fastest mode is the largest |eigenvalue| of the passive linear plant, and for the
+    contact tyre also the patch on the tyre spring, sqrt(kt / contact_patch_mass).
+    """
+    from testbed.plant import quarter_car
+
+    omega = float(np.max(np.abs(np.linalg.eigvals(quarter_car(vehicle, dva=dva).A))))
+    if options.tyre == "contact":
+        omega = max(omega, math.sqrt(vehicle.kt / options.contact_patch_mass))
+    return min(MAX_DT[options.tyre], MAX_OMEGA_DT[options.tyre] / omega), omega
 
 
 def wheel_envelope(surface_x: np.ndarray, surface_h: np.ndarray, x: np.ndarray, radius: float) -> np.ndarray:
