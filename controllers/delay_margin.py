@@ -12,7 +12,7 @@ when ``A0 + z A1`` has the eigenvalue jw for a ``z = exp(-jw tau)`` on the unit 
 * General A1: the phases theta in [0, pi] (z = exp(j theta); the conjugate root covers
   (pi, 2 pi)) at which ``A0 + z A1`` gains or loses a right-half-plane eigenvalue. A 361-point
   (0.5 degree) sweep counts them; each change is pinned by Brent's method on the eigenvalue
-  real part that changes sign (an order statistic, continuous in theta) to ~1e-14 rad.
+  real part that changes sign (an order statistic, continuous in theta) to ~1e-15 rad.
 
 For a family the counts come at every level from one small eigenproblem per phase: for fixed
 z, ``A0 + z A1k + lam z bu ku`` has an imaginary eigenvalue jw exactly when
