@@ -35,7 +35,7 @@ from testbed.road import RoadProfile
 from testbed.vehicle import Vehicle
 
 WHEEL_RADIUS_VISUAL = 0.3  # m; drawing only, unless PhysicsOptions.tyre_radius is set
-CONTACT_GEOM_RADIUS = 0.005  # m; contact tyre's patch sphere when no tyre radius is given
+CONTACT_GEOM_RADIUS = 0.002  # m; contact tyre's patch sphere when no tyre radius is given (README "Physics model": why 2 mm)
 CONTACT_SOLREF = None  # None: timeconst at the 2*dt clamp, critically damped
 CONTACT_SOLIMP = "0.9999 0.9999 0.001 0.5 2"  # dmin = dmax near 1: half the error of 0.99, 0.999
 _HF_RY = 0.5  # m; half-width of the road strip

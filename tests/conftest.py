@@ -6,3 +6,13 @@ from testbed.vehicle import load_vehicle
 @pytest.fixture(scope="session")
 def vehicle():
     return load_vehicle()
+
+
+@pytest.fixture(scope="session")
+def thm1_design(vehicle):
+    """The Theorem 1 design of the shipped thm1 scenarios (lambda in [0.4, 1], d = 5 ms): one
+    synthesis (~20 s) shared by the synthesis and consistency tests."""
+    import controllers
+    from testbed.plant import quarter_car
+
+    return controllers.design(quarter_car(vehicle), "thm1", (0.4, 1.0), delay=0.005)

@@ -6,6 +6,7 @@ force at zero (the bump lifts the wheel off, DESIGN.md section 2).
 
 import warnings
 
+import numpy as np
 import pytest
 
 from testbed.plant import quarter_car
@@ -55,7 +56,7 @@ def test_bump_lifts_the_wheel_off_so_the_one_sided_tyre_matters(vehicle):
 
 @pytest.mark.parametrize("name", ["bump_passive", "bump_output_feedback"])
 def test_bump_contact_tyre_nrms_below_1_percent(vehicle, name):
-    # 1 % (issue 4); measured 0.2 .. 0.53 % at dt = 1e-4 (patch inertia and soft contact at touch-down)
+    # 1 % (issue 4); measured 0.05 .. 0.49 % at dt = 1e-4 (patch inertia and contact drop-outs on the bump)
     r = run_case(vehicle, CASE[name], "contact")
     assert max(r["nrms"].values()) <= 1e-2, r["nrms"]
     assert r["speed_dev"] <= 1e-4
@@ -69,7 +70,7 @@ def test_iso_b_with_fault_and_delay_nrms_below_point1_percent(vehicle):
 
 
 def test_bump_with_synthesised_cor1_controller_force_and_contact_tyre(vehicle, cor1):
-    # 0.05 % force tyre, 1 % contact tyre (issue 4); measured 5.1e-5 and 8.2e-3 (tyre load at touch-down)
+    # 0.05 % force tyre, 1 % contact tyre (issue 4); measured 5.1e-5 and 6.6e-3 (tyre load at touch-down)
     force = run_case(vehicle, CASE["bump_output_feedback"], "force", controller=cor1)
     assert force["controller"] == cor1.name and force["peak_u"] > 0
     assert max(force["nrms"].values()) <= 5e-4, force["nrms"]
@@ -100,3 +101,17 @@ def test_delayed_controller_state_and_varying_delay_agree_on_both_plants(vehicle
     phys = simulate(vehicle, road, 25 / 3.6, 3.0, **kw)
     lin = simulate(vehicle, road, 25 / 3.6, 3.0, plant="linear", **kw)
     assert max(nrms(phys, lin).values()) <= 5e-4
+
+
+def test_synthesised_thm1_controller_on_bump_both_tyres_and_on_iso_road(vehicle, thm1_design):
+    # the delay-dependent design with its delayed controller state (Akd): the same bounds; measured
+    # 1.5e-5 force / 5.2e-3 contact on the bump, 4.3e-7 on the ISO road
+    thm1 = thm1_design.controller
+    assert np.any(thm1.Akd)
+    force = run_case(vehicle, CASE["bump_output_feedback"], "force", controller=thm1)
+    assert force["controller"] == thm1.name and force["peak_u"] > 0
+    assert max(force["nrms"].values()) <= 5e-4, force["nrms"]
+    contact = run_case(vehicle, CASE["bump_output_feedback"], "contact", controller=thm1)
+    assert max(contact["nrms"].values()) <= 1e-2, contact["nrms"]
+    iso = run_case(vehicle, CASE["iso_b_40kmh_fault04_delay5ms"], "force", controller=thm1)
+    assert max(iso["nrms"].values()) <= 1e-3, iso["nrms"]

@@ -32,8 +32,8 @@ def cor1(plant):
 
 
 @pytest.fixture(scope="module")
-def thm1(plant):
-    return controllers.design(plant, "thm1", LAM, delay=0.005)
+def thm1(thm1_design):
+    return thm1_design
 
 
 @pytest.fixture(scope="module")

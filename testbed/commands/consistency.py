@@ -15,7 +15,7 @@ def register(sub) -> None:
     p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML (default: the shipped Shao et al. car)")
     p.add_argument("--controller", default="cor1", metavar="cor1|thm1|riccati|FILE",
                    help="output-feedback controller of the controlled cases: cor1 (default: designed now by "
-                        "controllers.design for lambda in [0.4, 1]), thm1 (the same with a 5 ms delay bound, rho = 0.1), "
+                        "controllers.design for lambda in [0.4, 1]), thm1 (the same with a 5 ms delay bound), "
                         "riccati (an LQG stand-in, fast) or a controller JSON file")
     p.add_argument("--no-contact", action="store_true", help="skip the contact-tyre cases (they run at dt = 1e-4)")
     add_json(p)
@@ -46,10 +46,8 @@ def _controller(choice: str, vehicle):
     if choice in ("cor1", "thm1"):
         from controllers.design import design
 
-        delay = 5e-3 if choice == "thm1" else 0.0
-        # thm1 is infeasible at rho = 1 on [0.4, 1] with d = 5 ms; rho = 0.1 as the shipped thm1 scenarios
-        options = {"rho": 0.1} if choice == "thm1" else {}
-        return design(quarter_car(vehicle), choice, lambda_range=(0.4, 1.0), delay=delay, **options).controller
+        delay = 5e-3 if choice == "thm1" else 0.0  # the shipped thm1 scenarios' design
+        return design(quarter_car(vehicle), choice, lambda_range=(0.4, 1.0), delay=delay).controller
     return load_controller(choice)
 
 
