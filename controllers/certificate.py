@@ -10,7 +10,8 @@ levels evenly spaced on [lo, hi] (both ends included):
 * ``hinf``: worst H-infinity norm w -> z1 (Hamiltonian bisection, :func:`analysis.hinf_norm`)
   against the claimed gamma (``controller.gamma``; no claim = nothing to exceed).
 * ``delay_margin``: exact smallest destabilising delay at every level; must exceed the design
-  delay (if any).
+  delay (if any). Also reported, not required: ``time_varying_bound_s``, a delay bound that
+  holds for any variation of the delay in [0, bound] (small gain; sufficient only).
 * ``hinf_delay`` (design delay > 0): worst norm of the delay system at the design delay (and at
   half of it) by a refined frequency sweep, against the claimed gamma.
 * ``energy_to_peak``: for each z2 row and u, the peak per unit sqrt(energy) (H2 norm = Gramian)
@@ -110,9 +111,14 @@ def _verify(controller, plant, lambda_range, delay, rate_hz, n_grid, rho, gamma)
     margins = np.zeros(lams.size)
     margins[poles < 0] = analysis.delay_margins(family, lams[poles < 0])
     k = int(np.argmin(margins))
+    tv = min(analysis.time_varying_bound(cl) for cl in loops) if stable else 0.0
     checks["delay_margin"] = {"passed": bool(stable and margins[k] > delay), "min_margin_s": float(margins[k]),
                               "at_lambda": float(lams[k]), "design_delay_s": delay,
-                              "method": "exact frequency-domain crossing test"}
+                              "method": "exact frequency-domain crossing test",
+                              # sufficient only, so reported, not required: the design's own claim
+                              # for varying delays rests on its rate bound mu
+                              "time_varying_bound_s": float(tv), "time_varying_covers_design_delay": bool(tv > delay),
+                              "time_varying_method": "small gain on int_{t-tau(t)}^t (L2 gain <= h), any variation"}
 
     delays = [0.0]
     if delay > 0:

@@ -72,6 +72,17 @@ def test_delay_margin_general_chen_gu_nett_matches_closed_form():
     assert analysis.delay_margin(cl) == pytest.approx(expected, rel=1e-6)
 
 
+def test_time_varying_bound_of_scalar_loop_is_one_over_k():
+    # x' = -a x - k x(t - tau(t)): G(s) = s k / (s + a + k), ||G|| = k, so any tau(t) <= 1/k is safe;
+    # below the constant-delay margin, as a bound for every variation must be
+    a, k = 2.0, 5.0
+    cl = _loop(np.array([[-a]]), np.array([[-k]]), np.array([[1.0]]), np.array([[1.0]]))
+    h = analysis.time_varying_bound(cl)
+    assert h == pytest.approx(1 / k, rel=1e-6) and h < analysis.delay_margin(cl)
+    assert analysis.time_varying_bound(_loop(np.array([[-a]]), np.zeros((1, 1)), np.ones((1, 1)),
+                                             np.ones((1, 1)))) == math.inf
+
+
 def test_delay_margin_is_infinite_under_small_loop_gain():
     cl = _loop(np.array([[-2.0]]), np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]))  # |L| = 1/|jw+2| < 1
     assert analysis.delay_margin(cl) == math.inf

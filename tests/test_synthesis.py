@@ -211,3 +211,37 @@ def test_thm1_delay_margin_phase_sweep_agrees_with_kronecker_test(thm1, plant):
         exact = analysis.delay_margin_kronecker(cl)
         assert analysis.delay_margin(cl) == pytest.approx(exact, rel=1e-6)
         assert fast == pytest.approx(exact, rel=1e-6)
+
+
+def _simulate_delay_system(cl, tau_of_t, duration: float, dt: float = 2e-4) -> np.ndarray:
+    """|xbar(t)| of xbar' = A0 xbar + A1 xbar(t - tau(t)) from xbar = 1 (history at rest), Heun's method."""
+    n = cl.A0.shape[0]
+    steps = int(duration / dt)
+    hist = np.zeros((steps + 1, n))
+    hist[0] = 1.0 / np.sqrt(n)
+
+    def delayed(k: int, t: float) -> np.ndarray:
+        j = k - int(round(tau_of_t(t) / dt))
+        return hist[j] if j >= 0 else np.zeros(n)
+
+    for k in range(steps):
+        t = k * dt
+        f0 = cl.A0 @ hist[k] + cl.A1 @ delayed(k, t)
+        pred = hist[k] + dt * f0
+        hist[k + 1] = pred  # so delayed() may read step k + 1 when tau(t + dt) = 0
+        f1 = cl.A0 @ pred + cl.A1 @ delayed(k + 1, t + dt)
+        hist[k + 1] = hist[k] + 0.5 * dt * (f0 + f1)
+    return np.linalg.norm(hist, axis=1)
+
+
+def test_thm1_survives_a_fast_switching_delay_up_to_its_time_varying_bound(thm1, plant):
+    # the certificate's small-gain bound holds for any variation: a delay jumping between 0 and
+    # 0.95 h every 7 ms leaves the loop decaying; a constant delay 10 % beyond the exact margin grows
+    cl = analysis.closed_loop(plant, thm1.controller, 1.0)
+    h = analysis.time_varying_bound(cl)
+    margin = analysis.delay_margin(cl)
+    assert 0.005 < h < margin
+    switching = _simulate_delay_system(cl, lambda t: 0.95 * h * (int(t / 0.007) % 2), 30.0)
+    assert switching[-1] < 0.05 * switching.max()
+    beyond = _simulate_delay_system(cl, lambda t: 1.1 * margin, 30.0)
+    assert beyond[-1] > 10 * beyond[0]
