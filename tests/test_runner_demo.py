@@ -4,6 +4,7 @@ import json
 import types
 
 import numpy as np
+import pytest
 
 from controllers.law import Controller
 from testbed import runner
@@ -24,12 +25,19 @@ def _fake_design(calls):
     return design
 
 
-def test_design_is_cached_by_its_options_in_the_cache_dir(tmp_path, monkeypatch, vehicle):
+@pytest.fixture
+def fake_designs(tmp_path, monkeypatch):
+    """Every synthesis replaced by a recorded fake; the cache in ``tmp_path / "cache"``. Returns the calls."""
     import controllers.design
 
     calls = []
     monkeypatch.setattr(controllers.design, "design", _fake_design(calls))
     monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path / "cache"))
+    return calls
+
+
+def test_design_is_cached_by_its_options_in_the_cache_dir(tmp_path, fake_designs, vehicle):
+    calls = fake_designs
     plant = quarter_car(vehicle)
     opts = {"method": "cor1", "lambda_range": [0.4, 1.0], "delay": 0.0, "mu": 0.0, "constraints": True,
             "rate_hz": 1000.0, "options": {}}
@@ -42,16 +50,12 @@ def test_design_is_cached_by_its_options_in_the_cache_dir(tmp_path, monkeypatch,
     assert len(calls) == 3  # other options, another car: designed again
 
 
-def test_damaged_cache_entry_is_designed_again(tmp_path, monkeypatch, vehicle):
-    import controllers.design
-
-    calls = []
-    monkeypatch.setattr(controllers.design, "design", _fake_design(calls))
-    monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path))
+def test_damaged_cache_entry_is_designed_again(tmp_path, fake_designs, vehicle):
+    calls = fake_designs
     plant = quarter_car(vehicle)
     opts = SF_OPTIONS
     runner.cached_design(plant, vehicle, opts)
-    entry = next((tmp_path / "controllers").glob("sf-*.json"))
+    entry = next((tmp_path / "cache" / "controllers").glob("sf-*.json"))
     entry.write_text("{ not json")
     runner.cached_design(plant, vehicle, opts)
     assert len(calls) == 2 and json.loads(entry.read_text())["kind"] == "state_feedback"
@@ -89,12 +93,8 @@ def test_demo_refuses_a_non_positive_duration(capsys):
     assert "--duration" in capsys.readouterr().err
 
 
-def test_changed_synthesis_code_invalidates_the_cache(tmp_path, monkeypatch, vehicle):
-    import controllers.design
-
-    calls = []
-    monkeypatch.setattr(controllers.design, "design", _fake_design(calls))
-    monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path))
+def test_changed_synthesis_code_invalidates_the_cache(fake_designs, monkeypatch, vehicle):
+    calls = fake_designs
     plant = quarter_car(vehicle)
     opts = SF_OPTIONS
     runner.cached_design(plant, vehicle, opts)
