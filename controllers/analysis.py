@@ -30,9 +30,12 @@ def max_real_pole(A: np.ndarray) -> float:
     return float(np.max(np.linalg.eigvals(A).real))
 
 
-def _sigma_max(A, B, C, D, w: float) -> float:
-    G = C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
-    return float(np.linalg.svd(G, compute_uv=False)[0])
+def _sigma_max(A, B, C, D, w) -> np.ndarray:
+    """Largest singular value of ``C (jw I - A)^-1 B + D`` at each frequency of ``w`` (rad/s)."""
+    w = np.asarray(w, float)
+    M = 1j * w[:, None, None] * np.eye(A.shape[0]) - A[None]
+    G = C[None] @ np.linalg.solve(M, np.broadcast_to(B, (w.size, *B.shape))) + D[None]
+    return np.linalg.svd(G, compute_uv=False)[:, 0]
 
 
 def hinf_norm(A, B, C, D=None, rtol: float = 1e-7) -> tuple[float, float, float]:
@@ -46,10 +49,10 @@ def hinf_norm(A, B, C, D=None, rtol: float = 1e-7) -> tuple[float, float, float]
     poles = np.linalg.eigvals(A)
     if np.max(poles.real) >= 0:
         return np.inf, np.inf, np.nan
-    cands = [0.0] + [abs(p) for p in poles]
-    vals = [_sigma_max(A, B, C, D, w) for w in cands]
+    cands = np.concatenate([[0.0], np.abs(poles)])
+    vals = _sigma_max(A, B, C, D, cands)
     k = int(np.argmax(vals))
-    lb, wpk = max(vals[k], float(np.linalg.svd(D, compute_uv=False)[0])), cands[k]
+    lb, wpk = max(float(vals[k]), float(np.linalg.svd(D, compute_uv=False)[0])), float(cands[k])
     for _ in range(60):
         g = lb * (1 + 2 * rtol)
         R = g * g * np.eye(D.shape[1]) - D.T @ D
@@ -63,12 +66,13 @@ def hinf_norm(A, B, C, D=None, rtol: float = 1e-7) -> tuple[float, float, float]
         w = np.unique(np.round(w, 12))
         if w.size == 0:
             return lb, g, wpk
-        mids = [w[0]] if w.size == 1 else list(0.5 * (w[:-1] + w[1:]))
-        vals = [_sigma_max(A, B, C, D, m) for m in mids + list(w)]
+        mids = w[:1] if w.size == 1 else 0.5 * (w[:-1] + w[1:])
+        trial = np.concatenate([mids, w])
+        vals = _sigma_max(A, B, C, D, trial)
         k = int(np.argmax(vals))
         if vals[k] <= lb * (1 + rtol):  # no progress: lb is the norm within rtol
             return lb, g, wpk
-        lb, wpk = vals[k], (mids + list(w))[k]
+        lb, wpk = float(vals[k]), float(trial[k])
     return lb, lb * (1 + 2 * rtol), wpk
 
 

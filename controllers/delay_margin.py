@@ -185,7 +185,8 @@ def time_varying_bound(cl: Loop) -> float:
     P, F = U[:, :r] * np.sqrt(s[:r]), np.sqrt(s[:r])[:, None] * Vt[:r]
     A = cl.A
     # -s F (sI - A)^-1 P = -F P - F A (sI - A)^-1 P
-    upper = hinf_norm(A, P, -F @ A, -F @ P)[1]
+    # a bound, not a claim to check: 1e-4 is precise enough, and the upper end keeps it rigorous
+    upper = hinf_norm(A, P, -F @ A, -F @ P, rtol=1e-4)[1]
     return float(1.0 / upper)
 
 
