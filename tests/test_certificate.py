@@ -78,7 +78,8 @@ def test_time_varying_bound_of_scalar_loop_is_one_over_k():
     a, k = 2.0, 5.0
     cl = _loop(np.array([[-a]]), np.array([[-k]]), np.array([[1.0]]), np.array([[1.0]]))
     h = analysis.time_varying_bound(cl)
-    assert h == pytest.approx(1 / k, rel=1e-6) and h < analysis.delay_margin(cl)
+    assert (1 / k) * (1 - 3e-4) <= h <= 1 / k  # the safe side of a 1e-4 norm bracket
+    assert h < analysis.delay_margin(cl)
     assert analysis.time_varying_bound(_loop(np.array([[-a]]), np.zeros((1, 1)), np.ones((1, 1)),
                                              np.ones((1, 1)))) == math.inf
 
