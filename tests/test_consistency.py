@@ -115,3 +115,34 @@ def test_synthesised_thm1_controller_on_bump_both_tyres_and_on_iso_road(vehicle,
     assert max(contact["nrms"].values()) <= 1e-2, contact["nrms"]
     iso = run_case(vehicle, CASE["iso_b_40kmh_fault04_delay5ms"], "force", controller=thm1)
     assert max(iso["nrms"].values()) <= 1e-3, iso["nrms"]
+
+
+def test_physics_matches_the_linear_twin_across_the_accepted_vehicle_ranges():
+    # the step rule (dt <= 0.149 / fastest mode) keeps the force tyre within its 0.05 % bound on
+    # cars drawn log-uniformly from every accepted range, not just on the shipped one (measured
+    # <= 8e-5 over 12 draws). A 2 cm bump keeps the wheels on the road: a wheel that leaves it
+    # and bounces makes the comparison chaotic (one draw on the paper's bump: 1e-3 at the limit,
+    # 4e-3 at half of it, 2e-4 at a quarter), which is the nonsmooth dynamics, not the step.
+    from testbed.sim.consistency import nrms
+    from testbed.sim.physics import max_step
+    from testbed.sim import PhysicsOptions
+    from testbed.vehicle import accepted_range, load_vehicle
+
+    rng = np.random.default_rng(1)
+    base, road, done = load_vehicle(), Bump(start=1.0, height=0.02).profile(30.0), 0
+    while done < 5:
+        values = {}
+        for k in ("ms", "mu", "md", "ks", "cs", "kd", "cd", "kt"):
+            lo, hi = accepted_range(k)
+            values[k] = float(lo * (hi / lo) ** rng.uniform())
+        car = base.replace(**values)
+        limit, _ = max_step(car, True, PhysicsOptions())
+        if limit < 5e-5:  # only to bound the test's run time
+            continue
+        opts = PhysicsOptions(dt=1e-3 / np.ceil(1e-3 / limit))  # a numpy scalar, on purpose
+        lin = simulate(car, road, 25 / 3.6, 1.5, physics=opts, plant="linear")
+        if np.any(lin["dynamic_tyre_load"] <= -car.static_tyre_load() * (1 - 1e-9)):
+            continue  # lifted off
+        phys = simulate(car, road, 25 / 3.6, 1.5, physics=opts, plant="physics")
+        assert max(nrms(phys, lin).values()) <= 5e-4, values
+        done += 1

@@ -87,6 +87,13 @@ class PhysicsOptions:
     tyre_radius: float | None = None
     contact_patch_mass: float = 0.25
 
+    def __post_init__(self):
+        # numpy scalars would reach the MJCF as "np.float64(...)": hold plain floats
+        for field in ("dt", "hfield_spacing", "tyre_radius", "contact_patch_mass"):
+            value = getattr(self, field)
+            if isinstance(value, np.generic) and np.issubdtype(type(value), np.number):
+                object.__setattr__(self, field, float(value))
+
     def validate(self, vehicle: Vehicle | None = None, dva: bool = True) -> None:
         """Refuse bad options; with ``vehicle``, also a step too coarse for its fastest mode."""
         self._validate_alone()
