@@ -21,9 +21,9 @@ from controllers.law import Controller
 from controllers.loop import DelayResponse, Loop, closed_loop, loop_family, state_response
 from testbed.plant import LinearPlant
 
-__all__ = ["DelayResponse", "Loop", "closed_loop", "delay_hinf_norm", "delay_margin", "delay_margin_kronecker", "delay_margins",
-           "energy_to_peak", "frequency_grid", "hinf_norm", "loop_family", "max_real_pole", "sampled_loop",
-           "sampled_loops", "state_response", "time_varying_bound"]
+__all__ = ["DelayResponse", "Loop", "closed_loop", "delay_hinf_norm", "delay_margin", "delay_margin_kronecker",
+           "delay_margins", "energy_to_peak", "frequency_grid", "hinf_norm", "loop_family", "max_real_pole",
+           "sampled_loop", "sampled_loops", "state_response", "time_varying_bound"]
 
 
 def max_real_pole(A: np.ndarray) -> float:
