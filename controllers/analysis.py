@@ -3,6 +3,7 @@
     cl = closed_loop(plant, controller, lam)     # the loop at one fault level (controllers.loop)
     hinf_norm(A, B, C, D)                       # Hamiltonian bisection (Boyd-Balakrishnan / Bruinsma-Steinbuch)
     delay_margin(cl)                            # exact delay margin (controllers.delay_margin)
+    time_varying_bound(cl)                      # a delay bound for any variation of the delay (same module)
     delay_hinf_norm(cl, tau)                    # frequency sweep of the delay system, refined locally
     energy_to_peak(cl, rows, tau)               # sup |r(t)| / ||w||_2 = ||r||_H2: Gramian (tau = 0) or sweep
     sampled_loop(plant, c, lam, dt, D)          # exact ZOH of the sampled loop with a D-sample delay line
