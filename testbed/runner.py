@@ -222,6 +222,41 @@ def certificate_summary(ctrl: Controller) -> dict[str, Any]:
     return out
 
 
+def certified_envelope(sc: Scenario, ctrl: Controller) -> dict[str, Any] | None:
+    """Whether the run's fault levels and delay lie inside what the controller's certificate
+    covers (None without a certificate, e.g. passive). Covered delays: a constant delay below
+    the exact margin; a varying one within the bound for any variation, or within the design's
+    own claim (its delay bound and rate mu, Theorem 1's LMI). The certificate is linear: it says
+    nothing about saturation or lift-off, which the run's limit ratios show."""
+    cert = ctrl.certificate or {}
+    checks = cert.get("checks") or {}
+    if "delay_margin" not in checks or "lambda_range" not in cert:
+        return None
+    lam = 1.0 - sc["actuator.thrust_loss"]
+    run_lams = [lam, 1.0] if sc["actuator.fault_onset"] else [lam]
+    lo, hi = (float(v) for v in cert["lambda_range"])
+    lam_inside = lo * (1 - 1e-9) <= min(run_lams) and max(run_lams) <= hi * (1 + 1e-9)
+    d = float(sc["actuator.delay"])
+    dm = checks["delay_margin"]
+    design = ctrl.design or {}
+    if sc["actuator.delay_profile"] != "varying":
+        rate, covered = 0.0, d < dm["min_margin_s"]
+        basis = "exact constant-delay margin" if covered else None
+    else:
+        rate = float(sc["actuator.delay_rate"])
+        if d <= dm.get("time_varying_bound_s", 0.0):
+            covered, basis = True, "bound for any variation"
+        elif design.get("design") == "thm1" and d <= design.get("delay", 0.0) and rate <= design.get("mu", 0.0):
+            covered, basis = True, "the design's LMI (delay bound and rate mu)"
+        else:
+            covered, basis = False, None
+    return {"inside": bool(cert.get("passed") and lam_inside and covered), "certificate_passed": bool(cert.get("passed")),
+            "lambda_run": [min(run_lams), max(run_lams)], "lambda_certified": [lo, hi],
+            "lambda_inside": bool(lam_inside), "delay_s": d, "delay_rate": rate, "delay_covered": bool(covered),
+            "delay_basis": basis, "delay_margin_s": dm["min_margin_s"],
+            "time_varying_bound_s": dm.get("time_varying_bound_s")}
+
+
 # --- simulation --------------------------------------------------------------------
 
 def simulate_plant(sc: Scenario, vehicle: Vehicle, ctrl: Controller, profile: RoadProfile,
@@ -350,7 +385,8 @@ def compute_metrics(sc: Scenario, vehicle: Vehicle, ctrl: Controller,
         "seed": {"seed": sc["seed"], "road.seed": sc["road.seed"] if sc["road.type"] == "iso" else None},
         "plants": plants,
         "controller": {"kind": ctrl.kind, "name": ctrl.name, "gamma": ctrl.gamma, "order": ctrl.order,
-                       "design": ctrl.design, "certificate": certificate_summary(ctrl)},
+                       "design": ctrl.design, "certificate": certificate_summary(ctrl),
+                       "envelope": certified_envelope(sc, ctrl)},
         "lambda": 1.0 - sc["actuator.thrust_loss"],
         "scenario": sc.to_json(), "versions": versions(),
     }

@@ -129,3 +129,20 @@ def test_a_bad_combination_is_refused_before_any_run(tmp_path, capsys):
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
     assert "controller period" in capsys.readouterr().err
     assert not any((tmp_path / "out" / "s").glob("*/metrics.json"))
+
+
+def test_summary_says_which_points_lie_in_the_certified_envelope(tmp_path, vehicle):
+    # a controller file whose certificate covers lambda in [0.4, 1]: 60 % loss inside, 70 % outside
+    import json
+
+    from controllers.reference import reference_gain
+    from testbed.plant import quarter_car
+
+    ctrl = reference_gain("Kc", quarter_car(vehicle))
+    ctrl.certificate = {"passed": True, "lambda_range": [0.4, 1.0],
+                        "checks": {"delay_margin": {"passed": True, "min_margin_s": 0.05, "time_varying_bound_s": 0.01}}}
+    (tmp_path / "k.json").write_text(json.dumps(ctrl.to_dict()))
+    (tmp_path / "base.toml").write_text(BASE.format(duration=0.3) + '[controller]\ntype = "file"\nfile = "k.json"\n')
+    (tmp_path / "s.toml").write_text('scenario = "base.toml"\nname = "e"\n[vary]\n"actuator.thrust_loss" = [0.6, 0.7]\n')
+    rows = run_sweep(load_sweep(tmp_path / "s.toml"), tmp_path / "out", workers=1, progress=lambda label: None)["rows"]
+    assert [r["in_certified_envelope"] for r in rows] == [True, False]
