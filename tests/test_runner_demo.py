@@ -80,6 +80,8 @@ def test_demo_prints_the_comparison_and_records_every_controller(tmp_path, monke
     data = json.loads(capsys.readouterr().out)
     assert [r["controller"] for r in data["rows"]] == ["passive", "Kc (ref. 43)", "Kfinite"]
     assert data["rows"][0]["body_acc_change"] == 0.0
+    assert [r["in_certified_envelope"] for r in data["rows"]] == [None] * 3  # no certificates: not claimed
+    assert "certified" in demo.render(data)
     rec = read_recording(data["recording"])
     for entity in ("passive", "Kc_ref_43", "Kfinite"):
         assert f"/timeseries/body_acc/{entity}" in rec and f"/world/{entity}/body" in rec

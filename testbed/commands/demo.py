@@ -57,7 +57,9 @@ def compute(out: str | Path = "runs", plant: str = "physics", duration: float | 
         base = results[0].metrics["plants"][p]["rms"]["body_acc"]
         for label, r in zip(MEMBERS, results):
             m = r.metrics["plants"][p]
+            env = r.metrics["controller"].get("envelope")
             rows.append({"plant": p, "controller": label, "gamma": r.metrics["controller"]["gamma"],
+                         "in_certified_envelope": None if env is None else env["inside"],
                          "body_acc_rms": m["rms"]["body_acc"], "body_acc_change": m["rms"]["body_acc"] / base - 1,
                          "body_acc_peak": m["peak"]["body_acc"], "body_acc_wk_rms": m["body_acc_wk_rms"],
                          **{f"{k}_ratio": v for k, v in m["limits"].items()}, "limits_ok": m["limits_ok"]})
@@ -78,13 +80,16 @@ def compute(out: str | Path = "runs", plant: str = "physics", duration: float | 
 
 
 def render(data: dict) -> str:
-    header = ["plant", "controller", "gamma", "acc rms", "vs passive", "acc peak", "acc Wk", "stroke", "tyre load",
-              "bearing", "actuator", "limits ok"]
-    body = [[r["plant"], r["controller"], r["gamma"], r["body_acc_rms"], f"{100 * r['body_acc_change']:+.1f} %",
+    header = ["plant", "controller", "gamma", "certified", "acc rms", "vs passive", "acc peak", "acc Wk", "stroke",
+              "tyre load", "bearing", "actuator", "limits ok"]
+    certified = {None: "-", True: "yes", False: "no"}
+    body = [[r["plant"], r["controller"], r["gamma"], certified[r["in_certified_envelope"]], r["body_acc_rms"],
+             f"{100 * r['body_acc_change']:+.1f} %",
              r["body_acc_peak"], r["body_acc_wk_rms"], r["stroke_ratio"], r["tyre_load_ratio"], r["bearing_ratio"],
              r["actuator_ratio"], r["limits_ok"]] for r in data["rows"]]
     text = table(body, header, title="bump (68) at 25 km/h, 60 % thrust loss (lambda = 0.4), 5 ms actuator delay "
-                                     "(acc in m/s^2; limit columns: peak / limit, above 1 violates)")
+                                     "(acc in m/s^2; certified: fault and delay inside the controller's certificate; limit columns: "
+                                     "peak / limit, above 1 violates)")
     lines = [text, "", f"run folders: {', '.join(data['runs'])}", f"plot: {data['plot']}"]
     if data["recording"]:
         lines.append(f"recording: {data['recording']}  (view: rerun {data['recording']})")
