@@ -223,8 +223,8 @@ def certificate_summary(ctrl: Controller) -> dict[str, Any]:
 
 
 def certified_envelope(sc: Scenario, ctrl: Controller) -> dict[str, Any] | None:
-    """Whether the run's fault levels and delay lie inside what the controller's certificate
-    covers (None without a certificate, e.g. passive). Covered delays: a constant delay below
+    """Whether the controller's certificate guarantees a stable linear loop at the run's fault
+    levels and delay (None without a certificate, e.g. passive). Covered delays: a constant delay below
     the exact margin; a varying one within the bound for any variation, or within the design's
     own claim (its delay bound and rate mu, Theorem 1's LMI). The certificate is linear: it says
     nothing about saturation or lift-off, which the run's limit ratios show."""
