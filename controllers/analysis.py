@@ -3,7 +3,8 @@
     cl = closed_loop(plant, controller, lam)     # the loop at one fault level (controllers.loop)
     hinf_norm(A, B, C, D)                       # Hamiltonian bisection (Boyd-Balakrishnan / Bruinsma-Steinbuch)
     delay_margin(cl)                            # exact delay margin (controllers.delay_margin)
-    time_varying_bound(cl)                      # a delay bound for any variation of the delay (same module)
+    time_varying_bound(cl)                      # a delay bound for any variation (controllers.varying_delay)
+    time_varying_gain(cl, h, gamma)             # < 1: gamma holds for any delay tau(t) in [0, h] (same)
     delay_hinf_norm(cl, tau)                    # frequency sweep of the delay system, refined locally
     energy_to_peak(cl, rows, tau)               # sup |r(t)| / ||w||_2 = ||r||_H2: Gramian (tau = 0) or sweep
     sampled_loop(plant, c, lam, dt, D)          # exact ZOH of the sampled loop with a D-sample delay line
@@ -17,14 +18,15 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from controllers.delay_margin import delay_margin, delay_margin_kronecker, delay_margins, time_varying_bound
+from controllers.delay_margin import delay_margin, delay_margin_kronecker, delay_margins
 from controllers.law import Controller
 from controllers.loop import DelayResponse, Loop, closed_loop, loop_family, state_response
+from controllers.varying_delay import time_varying_bound, time_varying_gain
 from testbed.plant import LinearPlant
 
 __all__ = ["DelayResponse", "Loop", "closed_loop", "delay_hinf_norm", "delay_margin", "delay_margin_kronecker",
            "delay_margins", "energy_to_peak", "frequency_grid", "hinf_norm", "loop_family", "max_real_pole",
-           "sampled_loop", "sampled_loops", "state_response", "time_varying_bound"]
+           "sampled_loop", "sampled_loops", "state_response", "time_varying_bound", "time_varying_gain"]
 
 
 def max_real_pole(A: np.ndarray) -> float:

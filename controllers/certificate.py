@@ -13,7 +13,9 @@ levels evenly spaced on [lo, hi] (both ends included):
   delay (if any). Also reported, not required: ``time_varying_bound_s``, a delay bound that
   holds for any variation of the delay in [0, bound] (small gain; sufficient only).
 * ``hinf_delay`` (design delay > 0): worst norm of the delay system at the design delay (and at
-  half of it) by a refined frequency sweep, against the claimed gamma.
+  half of it) by a refined frequency sweep, against the claimed gamma. Also reported, not
+  required: ``time_varying_gamma_shown``, whether the claimed gamma provably holds for every
+  delay tau(t) in [0, design delay] however fast it varies (scaled small gain; sufficient only).
 * ``energy_to_peak``: for each z2 row and u, the peak per unit sqrt(energy) (H2 norm = Gramian)
   times sqrt(wmax), wmax = rho / gamma^2 (the disturbance energy the design assumed), against
   the limit; worst over the grid and over delay 0 and the design delay. Required unless the
@@ -62,6 +64,21 @@ def check_delay(delay: float, mu: float = 0.0) -> tuple[float, float]:
     if not math.isfinite(mu) or mu < 0 or mu >= 1:
         raise TestbedError(f"delay rate bound mu must be in [0, 1), got {mu}", "mu")
     return float(delay), float(mu)
+
+
+def _time_varying_gain(loops, delay: float, claimed: float | None) -> dict:
+    """Reported beside the constant-delay norms, not required (sufficient only): whether the
+    claimed gamma holds for every delay tau(t) in [0, delay], however fast it varies."""
+    if claimed is None:
+        return {"time_varying_gamma_shown": False, "time_varying_scaled_norm": None}
+    worst, log_a = 0.0, None
+    for cl in loops:  # each level starts from the previous level's scaling
+        value, log_a = analysis.time_varying_gain(cl, delay, claimed, log_a)
+        worst = max(worst, value)
+        if not np.isfinite(worst):
+            break
+    return {"time_varying_gamma_shown": bool(worst < 1), "time_varying_scaled_norm": float(worst),
+            "time_varying_method": "scaled small gain on int_{t-tau(t)}^t with a performance block; < 1 shows it"}
 
 
 def verify(controller: Controller, plant: LinearPlant, lambda_range=None, delay: float | None = None,
@@ -136,7 +153,8 @@ def _verify(controller, plant, lambda_range, delay, rate_hz, n_grid, rho, gamma)
         within = ok_delay and (claimed is None or max(max(dn), max(dh)) <= claimed * (1 + SWEEP_RTOL))
         checks["hinf_delay"] = {"passed": bool(within), "worst_norm": float(dn[k]), "at_lambda": float(lams[k]),
                                 "delay_s": delay, "worst_norm_half_delay": float(max(dh)),
-                                "gamma_claimed": claimed, "method": "dense frequency sweep, locally refined"}
+                                "gamma_claimed": claimed, "method": "dense frequency sweep, locally refined",
+                                **_time_varying_gain(loops, delay, claimed if ok_delay else None)}
 
     g_energy = claimed if claimed is not None else max(worst, checks.get("hinf_delay", {}).get("worst_norm", 0.0))
     wmax = rho / g_energy ** 2 if np.isfinite(g_energy) and g_energy > 0 else 0.0

@@ -3,7 +3,6 @@
     delay_margin(cl)                  # one Loop
     delay_margins(fam, lams)          # every fault level of a LoopFamily at once (the certificate's)
     delay_margin_kronecker(cl)        # Chen-Gu-Nett (1995), the slow exact cross-check
-    time_varying_bound(cl)            # a delay bound h that holds for ANY variation tau(t) in [0, h]
 
 The loop ``xbar' = A0 xbar + A1 xbar(t - tau)`` has a root at ``s = jw`` for some tau exactly
 when ``A0 + z A1`` has the eigenvalue jw for a ``z = exp(-jw tau)`` on the unit circle.
@@ -164,30 +163,6 @@ def _switching_levels(Nz: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarra
         if lam.real > 0 and abs(lam.imag) <= 1e-3 * abs(lam):
             out.append(lam.real)
     return np.sort(np.array(out))
-
-
-def time_varying_bound(cl: Loop) -> float:
-    """A bound h (s) such that the loop stays stable for every delay tau(t) in [0, h], however
-    fast it varies (sufficient, not exact; inf without a delayed part). The delay-free loop
-    ``A = A0 + A1`` must be stable.
-
-    ``xbar(t - tau) = xbar(t) - D(xbar')`` with ``D v = int_{t - tau(t)}^t v``, whose L2 gain is at
-    most h (Cauchy-Schwarz: ``|D v(t)|^2 <= h int_{t-h}^t |v|^2``; integrate over t). With
-    ``A1 = P F`` the loop seen by D is ``G(s) = -s F (sI - A)^-1 P``, so by the small-gain
-    theorem ``h = 1 / ||G||_inf`` suffices (P, F split A1's singular values evenly).
-    """
-    from controllers.analysis import hinf_norm
-
-    if not np.any(cl.A1):
-        return np.inf
-    U, s, Vt = np.linalg.svd(cl.A1)
-    r = int(np.sum(s > 1e-12 * s[0]))
-    P, F = U[:, :r] * np.sqrt(s[:r]), np.sqrt(s[:r])[:, None] * Vt[:r]
-    A = cl.A
-    # -s F (sI - A)^-1 P = -F P - F A (sI - A)^-1 P
-    # a bound, not a claim to check: 1e-4 is precise enough, and the upper end keeps it rigorous
-    upper = hinf_norm(A, P, -F @ A, -F @ P, rtol=1e-4)[1]
-    return float(1.0 / upper)
 
 
 def delay_margin_kronecker(cl: Loop) -> float:

@@ -165,3 +165,20 @@ def test_certificate_refuses_inverted_interval_and_wrong_state_order(vehicle):
                        K=np.zeros((1, 4)))
     with pytest.raises(TestbedError):
         verify(other, plant, (0.4, 1.0))
+
+
+def test_time_varying_gain_is_between_the_constant_delay_norms_and_the_small_delay_limit(vehicle):
+    # c < 1 proves ||w -> z1|| <= c gamma for every tau(t) in [0, h]: so c can never be below what
+    # a constant delay in [0, h] attains, and as h -> 0 it tends to the delay-free norm / gamma
+    plant = quarter_car(vehicle)
+    cl = analysis.closed_loop(plant, reference_gain("Kc", plant), 0.7)
+    nominal = analysis.hinf_norm(cl.A, cl.Bw, cl.C0 + cl.C1d)[1]
+    gamma = 1.2 * nominal
+    tiny, _ = analysis.time_varying_gain(cl, 1e-9, gamma)
+    assert tiny == pytest.approx(nominal / gamma, rel=1e-3)
+    h = 0.004
+    value, _ = analysis.time_varying_gain(cl, h, gamma)
+    assert value < 1  # the claim holds for any variation of a 4 ms delay
+    for tau in (h / 2, h):
+        assert value >= analysis.delay_hinf_norm(cl, tau)[0] / gamma * (1 - 1e-4)
+    assert analysis.time_varying_gain(cl, h, 0.9 * nominal)[0] == math.inf  # below the delay-free norm: never shown

@@ -54,6 +54,8 @@ def summary_rows(cert: dict) -> list[list]:
         text = ", ".join(f"{k} {v:.4g}" for k, v in list(nums.items())[:4])
         if name == "energy_to_peak":
             text = ", ".join(f"{r['name']} {r['ratio']:.3f}" for r in check["rows"]) + " (peak/limit)"
+        if name == "hinf_delay" and "time_varying_gamma_shown" in check:
+            text += "; gamma for any tau(t) in [0, d]: " + ("shown" if check["time_varying_gamma_shown"] else "not shown")
         rows.append([name, "pass" if check["passed"] else "FAIL", text])
     return rows
 
