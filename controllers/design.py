@@ -20,6 +20,7 @@ import numpy as np
 
 from controllers import analysis, cor1, state_feedback, thm1
 from controllers._scaling import ScaledPlant, scale
+from controllers._search import golden_section
 from controllers.certificate import check_delay, check_interval, verify
 from controllers.law import DEFAULT_RATE_HZ, Controller
 from testbed.errors import TestbedError
@@ -76,19 +77,7 @@ def _search_eps(solve_at, eps_max: float, coarse: int, golden: int, low: float =
     vals = [f(x) for x in grid]
     if np.isfinite(min(vals)):
         k = int(np.argmin(vals))
-        a, b = grid[max(k - 1, 0)], grid[min(k + 1, coarse - 1)]
-        r = (math.sqrt(5) - 1) / 2
-        c, d = b - r * (b - a), a + r * (b - a)
-        fc, fd = f(c), f(d)
-        for _ in range(max(golden - 2, 0)):
-            if fc <= fd:
-                b, d, fd = d, c, fc
-                c = b - r * (b - a)
-                fc = f(c)
-            else:
-                a, c, fc = c, d, fd
-                d = a + r * (b - a)
-                fd = f(d)
+        golden_section(f, grid[max(k - 1, 0)], grid[min(k + 1, coarse - 1)], max(golden - 2, 0))
     return best["eps"], best["sdp"], history
 
 

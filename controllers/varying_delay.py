@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from controllers._search import golden_section
 from controllers.loop import Loop
 
 #: the norms here are bounds, not claims to check: 1e-4 is precise enough, and using the upper
@@ -94,18 +95,6 @@ def time_varying_gain(cl: Loop, h: float, gamma: float, log_a: float | None = No
         qw = float(np.max(_sigma_max(A, cl.Bw, h * (F @ A), h * (F @ cl.Bw), w)))
         zp = float(np.max(_sigma_max(A, -P, (cl.C0 + cl.C1d) / gamma, -Cd / gamma, w)))
         centre = 0.5 * math.log(max(zp, 1e-300) / max(qw, 1e-300))
-    lo, hi = centre - 4 * math.log(10), centre + 4 * math.log(10)
-    golden = (math.sqrt(5) - 1) / 2
-    x1, x2 = hi - golden * (hi - lo), lo + golden * (hi - lo)
-    f1, f2 = scaled(x1), scaled(x2)
-    while min(f1, f2) >= 1 and hi - lo > 0.02:
-        if f1 < f2:
-            hi, x2, f2 = x2, x1, f1
-            x1 = hi - golden * (hi - lo)
-            f1 = scaled(x1)
-        else:
-            lo, x1, f1 = x1, x2, f2
-            x2 = lo + golden * (hi - lo)
-            f2 = scaled(x2)
-    best, x = (f1, x1) if f1 <= f2 else (f2, x2)
+    span = 4 * math.log(10)  # +-4 decades; 18 steps narrow 8 decades to 0.02 in log a
+    x, best = golden_section(scaled, centre - span, centre + span, 18, stop=lambda value: value < 1)
     return (best if best < 1 else math.inf), x
