@@ -29,7 +29,8 @@ RTOL = 1e-4
 
 
 def _split(cl: Loop):
-    """(P, F, Cd) with ``A1 = P F`` and ``C1d = Cd F``, or None without a delayed part."""
+    """(P, F, Cd) with ``A1 = P F`` and ``C1d = Cd F`` (Cd None if no such Cd), or None without a
+    delayed part."""
     if not np.any(cl.A1):
         return None
     U, s, Vt = np.linalg.svd(cl.A1)
@@ -37,7 +38,7 @@ def _split(cl: Loop):
     P, F = U[:, :r] * np.sqrt(s[:r]), np.sqrt(s[:r])[:, None] * Vt[:r]
     Cd = cl.C1d @ np.linalg.pinv(F)
     if not np.allclose(Cd @ F, cl.C1d, rtol=1e-9, atol=1e-12 * (1 + np.abs(cl.C1d).max())):
-        raise ValueError("the delayed output reads states the delayed dynamics do not")
+        Cd = None  # the delayed output reads states the delayed dynamics do not (hand-written loops)
     return P, F, Cd
 
 
@@ -73,6 +74,8 @@ def time_varying_gain(cl: Loop, h: float, gamma: float, log_a: float | None = No
     if split is None:  # no delay in the loop: the delay-free norm itself
         return float(hinf_norm(A, cl.Bw, cl.C0 + cl.C1d, rtol=RTOL)[1] / gamma), 0.0
     P, F, Cd = split
+    if Cd is None:
+        return math.inf, 0.0
     r = P.shape[1]
     B = np.hstack([-P, cl.Bw])
     C = np.vstack([F @ A, cl.C0 + cl.C1d])
@@ -95,6 +98,6 @@ def time_varying_gain(cl: Loop, h: float, gamma: float, log_a: float | None = No
         qw = float(np.max(_sigma_max(A, cl.Bw, h * (F @ A), h * (F @ cl.Bw), w)))
         zp = float(np.max(_sigma_max(A, -P, (cl.C0 + cl.C1d) / gamma, -Cd / gamma, w)))
         centre = 0.5 * math.log(max(zp, 1e-300) / max(qw, 1e-300))
-    span = 4 * math.log(10)  # +-4 decades; 18 steps narrow 8 decades to 0.02 in log a
+    span = 4 * math.log(10)  # +-4 decades; 18 steps narrow them to 0.003 in log a
     x, best = golden_section(scaled, centre - span, centre + span, 18, stop=lambda value: value < 1)
     return (best if best < 1 else math.inf), x
