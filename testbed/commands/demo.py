@@ -82,8 +82,7 @@ def compute(out: str | Path = "runs", plant: str = "physics", duration: float | 
 def render(data: dict) -> str:
     header = ["plant", "controller", "gamma", "certified", "acc rms", "vs passive", "acc peak", "acc Wk", "stroke",
               "tyre load", "bearing", "actuator", "limits ok"]
-    certified = {None: "-", True: "yes", False: "no"}
-    body = [[r["plant"], r["controller"], r["gamma"], certified[r["in_certified_envelope"]], r["body_acc_rms"],
+    body = [[r["plant"], r["controller"], r["gamma"], r["in_certified_envelope"], r["body_acc_rms"],
              f"{100 * r['body_acc_change']:+.1f} %",
              r["body_acc_peak"], r["body_acc_wk_rms"], r["stroke_ratio"], r["tyre_load_ratio"], r["bearing_ratio"],
              r["actuator_ratio"], r["limits_ok"]] for r in data["rows"]]

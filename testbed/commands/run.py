@@ -37,9 +37,9 @@ def rows_of(results) -> list[dict]:
             rows.append({"name": r.name, "plant": "-", "status": "FAILED", "error": r.error, "folder": None})
             continue
         env = r.metrics["controller"].get("envelope")
-        certified = "-" if env is None else ("yes" if env["inside"] else "no")
         for plant, m in r.metrics["plants"].items():
-            rows.append({"name": r.name, "plant": plant, "status": "ok", "certified": certified,
+            rows.append({"name": r.name, "plant": plant, "status": "ok",
+                         "in_certified_envelope": None if env is None else env["inside"],
                          "body_acc_rms": m["rms"]["body_acc"],
                          "body_acc_wk_rms": m["body_acc_wk_rms"], **{f"{k}_ratio": v for k, v in m["limits"].items()},
                          "limits_ok": m["limits_ok"], "folder": str(r.folder)})
@@ -49,9 +49,9 @@ def rows_of(results) -> list[dict]:
 def render(data: dict) -> str:
     header = ["run", "plant", "status", "in certified envelope", "acc rms", "acc Wk rms", "stroke", "tyre load",
               "bearing", "actuator", "limits ok"]
-    body = [[r["name"], r["plant"], r["status"], r.get("certified"), r.get("body_acc_rms"), r.get("body_acc_wk_rms"),
-             r.get("stroke_ratio"), r.get("tyre_load_ratio"), r.get("bearing_ratio"), r.get("actuator_ratio"),
-             r.get("limits_ok")] for r in data["runs"]]
+    body = [[r["name"], r["plant"], r["status"], r.get("in_certified_envelope"), r.get("body_acc_rms"),
+             r.get("body_acc_wk_rms"), r.get("stroke_ratio"), r.get("tyre_load_ratio"), r.get("bearing_ratio"),
+             r.get("actuator_ratio"), r.get("limits_ok")] for r in data["runs"]]
     text = table(body, header, title="runs (limit columns: peak / limit, above 1 violates; envelope: fault level "
                                      "and delay inside what the controller's certificate covers)")
     errors = [f"{r['name']}: {r['error']}" for r in data["runs"] if r["status"] != "ok"]

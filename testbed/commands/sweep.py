@@ -24,14 +24,10 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _yes_no(value) -> str:
-    return "-" if value is None else ("yes" if value else "no")
-
-
 def render(data: dict) -> str:
     keys = data["keys"]
     header = ["#", *keys, "plant", "status", "certified", "acc rms", "acc Wk", *LIMITS, "limits ok"]
-    body = [[r["index"], *(r.get(k) for k in keys), r["plant"], r["status"], _yes_no(r.get("in_certified_envelope")),
+    body = [[r["index"], *(r.get(k) for k in keys), r["plant"], r["status"], r.get("in_certified_envelope"),
              r.get("body_acc_rms"), r.get("body_acc_wk_rms"), *(r.get(f"{k}_ratio") for k in LIMITS),
              r.get("limits_ok")] for r in data["rows"]]
     title = (f"sweep {data['name']}: {data['ran']} ran, {data['skipped']} reused, {data['failed']} failed "
