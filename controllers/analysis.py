@@ -88,7 +88,8 @@ def frequency_grid(*loops: Loop) -> np.ndarray:
     """The sweep grid (rad/s) for one loop or a family of loops: 3000 log-spaced points from
     1e-3 rad/s to four decades above the fastest pole of any of them (delay-free or A0), so
     outputs with a 1/w roll-off (tyre force) keep their tail."""
-    fast = max([10.0] + [float(np.max(np.abs(np.linalg.eigvals(M)))) for cl in loops for M in (cl.A0, cl.A)])
+    mats = {id(M): M for cl in loops for M in (cl.A0, cl.A)}  # a family's levels share one A0
+    fast = max([10.0] + [float(np.max(np.abs(np.linalg.eigvals(M)))) for M in mats.values()])
     return np.logspace(-3, np.log10(fast) + 4, 3000)
 
 
