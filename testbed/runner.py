@@ -28,6 +28,7 @@ name is replaced only when the new one is complete).
 from __future__ import annotations
 
 import dataclasses
+import glob
 import hashlib
 import json
 import math
@@ -398,6 +399,15 @@ def compute_metrics(sc: Scenario, vehicle: Vehicle, ctrl: Controller,
     return to_jsonable(out)
 
 
+def remove_partial_runs(out: Path, name: str = "*") -> None:
+    """Delete what runs named ``name`` (any by default) left unfinished in ``out``: their
+    temporary folders (``.NAME.tmp-*``) and an interrupted replacement's ``.NAME.old-*``."""
+    stem = name if name == "*" else glob.escape(name)
+    for pattern in (f".{stem}.tmp-*", f".{stem}.old-*"):
+        for path in out.glob(pattern):
+            shutil.rmtree(path, ignore_errors=True)
+
+
 def run_scenario(sc: Scenario, out: str | Path = "runs", record: bool = False, spawn: bool = False,
                  log=None, folder_name: str | None = None) -> RunResult:
     """Run one scenario and write its folder atomically; failures raise TestbedError.
@@ -412,6 +422,7 @@ def run_scenario(sc: Scenario, out: str | Path = "runs", record: bool = False, s
     plant = plant_of(sc, vehicle)
     ctrl = controller_of(sc, vehicle, plant, log)
     profile = road_of(sc)
+    remove_partial_runs(out, name)  # an earlier interruption's, e.g. between mkdtemp and try below
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}.tmp-", dir=out))
     try:
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; a run folder is not

@@ -35,6 +35,7 @@ import json
 import sys
 from collections.abc import Callable, Mapping
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -227,20 +228,27 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     write_text(path, buf.getvalue())
 
 
-def _one_blas_thread() -> None:
-    """Pool initializer: one BLAS thread per worker. Our matrices are tiny, so BLAS threads
-    only contend with the other workers (measured: 1.5 x -> 2.0 x speed-up with 2 workers)."""
+def _init_worker() -> None:
+    """Pool initializer. One BLAS thread per worker: our matrices are tiny, so BLAS threads only
+    contend with the other workers (measured: 1.5 x -> 2.0 x speed-up with 2 workers). And the
+    default SIGTERM (the CLI's handler is inherited by fork): a broken pool terminates its
+    workers and then joins them, which must not wait on one that caught the signal; what a
+    killed worker leaves is removed once the pool has shut down."""
+    import signal
+
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def run_sweep(sweep: Sweep, out: str | Path = "runs", workers: int | None = None, record: bool = False,
               progress: Callable[[str], None] | None = None, log=None) -> dict:
     """Run every point not already finished; return ``{"folder", "rows", "ran", "skipped", "failed"}``."""
-    from testbed.runner import check_writable, preflight
+    from testbed.runner import check_writable, preflight, remove_partial_runs
 
     folder = check_writable(Path(out) / sweep.name)
+    remove_partial_runs(folder)  # left by an earlier interruption
     workers = workers or sweep.workers or 1
     outcomes: list[dict | None] = [None] * len(sweep.scenarios)
     todo = []
@@ -258,22 +266,32 @@ def run_sweep(sweep: Sweep, out: str | Path = "runs", workers: int | None = None
         for i in todo:  # refuse a bad combination before any run starts
             preflight(sweep.scenarios[i])
         _prepare_designs([sweep.scenarios[i] for i in todo], log)
-        with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
-            futures = {pool.submit(_run_one, sweep.scenarios[i], str(folder), folder_name(i, sweep.scenarios[i]),
-                                   record): i for i in todo}
-            try:
-                pending = set(futures)
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        i = futures[fut]
-                        outcomes[i] = fut.result()
-                        label = folder_name(i, sweep.scenarios[i]) + ("" if outcomes[i]["ok"] else " FAILED")
-                        (progress or bar.step)(label)
-            except BaseException:
-                for fut in futures:
-                    fut.cancel()
-                raise
+        try:
+            with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
+                futures = {pool.submit(_run_one, sweep.scenarios[i], str(folder), folder_name(i, sweep.scenarios[i]),
+                                       record): i for i in todo}
+                try:
+                    pending = set(futures)
+                    while pending:
+                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                        for fut in finished:
+                            i = futures[fut]
+                            outcomes[i] = fut.result()
+                            label = folder_name(i, sweep.scenarios[i]) + ("" if outcomes[i]["ok"] else " FAILED")
+                            (progress or bar.step)(label)
+                except BaseException:
+                    for fut in futures:
+                        fut.cancel()
+                    raise
+        except BaseException as exc:
+            # the pool has shut down, so no run is writing: a worker stopped inside its own cleanup
+            # (a second signal, or the pool terminating it) may have left its temporary folder
+            remove_partial_runs(folder)
+            if isinstance(exc, BrokenProcessPool):
+                raise TestbedError(f"sweep {sweep.name}: a worker process ended abruptly (killed, or out of "
+                                   "memory); the finished runs are kept, and running the sweep again does the "
+                                   "rest", "workers") from exc
+            raise
     rows = summary_rows(sweep, outcomes)
     write_csv(folder / "summary.csv", rows)
     return {"folder": str(folder), "rows": rows, "ran": len(todo),

@@ -271,3 +271,12 @@ def test_certified_envelope_falls_back_on_the_design_claim_and_is_none_without_a
     assert not runner.certified_envelope(faster, _certified(tv=0.001))["inside"]  # rate above the design's mu
     passive = Controller(kind="state_feedback", name="p", states=("a",), K=np.zeros((1, 1)))
     assert runner.certified_envelope(sc, passive) is None
+
+
+def test_a_rerun_removes_the_same_runs_leftover_temporary_folder_only(tmp_path):
+    sc = scenario_from_dict({**SHORT, "name": "s[1]"}, source="s.toml")  # glob characters in the name
+    mine, other = tmp_path / ".s[1].tmp-abcd", tmp_path / ".t.tmp-efgh"
+    mine.mkdir()
+    other.mkdir()
+    run_scenario(sc, tmp_path)
+    assert not mine.exists() and other.exists()  # another run's folder is not this run's to remove

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -146,3 +147,43 @@ def test_summary_says_which_points_lie_in_the_certified_envelope(tmp_path, vehic
     (tmp_path / "s.toml").write_text('scenario = "base.toml"\nname = "e"\n[vary]\n"actuator.thrust_loss" = [0.6, 0.7]\n')
     rows = run_sweep(load_sweep(tmp_path / "s.toml"), tmp_path / "out", workers=1, progress=lambda label: None)["rows"]
     assert [r["in_certified_envelope"] for r in rows] == [True, False]
+
+
+def test_a_rerun_removes_what_an_interrupted_run_left_half_written(tmp_path):
+    spec = _spec(tmp_path, vary='"road.seed" = [0]\n')
+    stale = tmp_path / "out" / "s" / ".000-0123456789.tmp-abcd"
+    stale.mkdir(parents=True)
+    (stale / "series_linear.csv").write_text("t\n0\n")
+    run_sweep(load_sweep(spec), tmp_path / "out", workers=1, progress=lambda label: None)
+    assert not stale.exists()
+    assert all(not p.name.startswith(".") for p in (tmp_path / "out" / "s").iterdir())
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:  # the parent pid, after the state field
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc to find the workers")
+def test_a_killed_worker_ends_the_sweep_with_a_clear_error_and_nothing_half_written(tmp_path):
+    seeds = ", ".join(str(i) for i in range(8))
+    spec = _spec(tmp_path, vary=f'"road.seed" = [{seeds}]\n', duration=6.0)
+    cmd = [sys.executable, "-m", "testbed.cli", "sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "2"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    folder = tmp_path / "out" / "s"
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(folder.glob(".*.tmp-*")):
+        time.sleep(0.02)
+    workers = _children(proc.pid)
+    assert workers, "no worker process found"
+    os.kill(workers[0], signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)  # must not hang on the terminated pool
+    assert proc.returncode == 2 and "worker process ended abruptly" in err
+    assert all(not p.name.startswith(".") for p in folder.iterdir())
