@@ -59,15 +59,23 @@ def test_finished_runs_are_not_redone(tmp_path):
     assert (third["ran"], third["skipped"]) == (2, 4)
 
 
-def test_interrupted_sweep_leaves_only_complete_runs_and_resumes(tmp_path):
-    seeds = ", ".join(str(i) for i in range(10))
+def _sweep_in_background(tmp_path, points: int, started) -> tuple[subprocess.Popen, Path, Path]:
+    """`testbed sweep` over ``points`` road seeds (6 s runs, 2 workers) in its own session,
+    returned once ``started(folder)`` holds (or after 60 s): (process, spec, sweep folder)."""
+    seeds = ", ".join(str(i) for i in range(points))
     spec = _spec(tmp_path, vary=f'"road.seed" = [{seeds}]\n', duration=6.0)
     cmd = [sys.executable, "-m", "testbed.cli", "sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "2"]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     folder = tmp_path / "out" / "s"
     deadline = time.time() + 60
-    while time.time() < deadline and not any((p / "metrics.json").exists() for p in folder.glob("0*")):
-        time.sleep(0.05)
+    while time.time() < deadline and not started(folder):
+        time.sleep(0.02)
+    return proc, spec, folder
+
+
+def test_interrupted_sweep_leaves_only_complete_runs_and_resumes(tmp_path):
+    proc, spec, folder = _sweep_in_background(
+        tmp_path, 10, lambda f: any((p / "metrics.json").exists() for p in f.glob("0*")))
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the parent and its workers
     proc.communicate(timeout=60)
     assert proc.returncode == 130
@@ -173,14 +181,7 @@ def _children(pid: int) -> list[int]:
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc to find the workers")
 def test_a_killed_worker_ends_the_sweep_with_a_clear_error_and_nothing_half_written(tmp_path):
-    seeds = ", ".join(str(i) for i in range(8))
-    spec = _spec(tmp_path, vary=f'"road.seed" = [{seeds}]\n', duration=6.0)
-    cmd = [sys.executable, "-m", "testbed.cli", "sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "2"]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    folder = tmp_path / "out" / "s"
-    deadline = time.time() + 60
-    while time.time() < deadline and not list(folder.glob(".*.tmp-*")):
-        time.sleep(0.02)
+    proc, _, folder = _sweep_in_background(tmp_path, 8, lambda f: bool(list(f.glob(".*.tmp-*"))))
     workers = _children(proc.pid)
     assert workers, "no worker process found"
     os.kill(workers[0], signal.SIGTERM)
