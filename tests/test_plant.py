@@ -71,13 +71,15 @@ def test_state_matrices_match_second_order_model(vehicle, dva):
 def test_eigenvalues_match_undamped_generalised_problem_when_damping_removed(vehicle):
     from scipy.linalg import eigh
 
-    # the least damping a vehicle file accepts: damping ratios <= 1.6e-3, so the damped
-    # frequencies sit within zeta^2 ~ 3e-6 of the undamped ones
-    v = vehicle.replace(cs=10.0, cd=1.0)
+    import dataclasses
+
+    # near-zero damping is outside what a vehicle file accepts, so build it past the validation:
+    # this checks the plant's algebra, not a car
+    v = dataclasses.replace(vehicle, cs=1e-9, cd=1e-9)
     M, _, K, _, _ = _second_order_model(v, True)
     w2 = eigh(K, M, eigvals_only=True)
     lam = np.linalg.eigvals(quarter_car(v).A)
-    np.testing.assert_allclose(np.sort(np.abs(lam.imag))[::2], np.sqrt(w2), rtol=1e-5)
+    np.testing.assert_allclose(np.sort(np.abs(lam.imag))[::2], np.sqrt(w2), rtol=1e-6)
 
 
 def test_body_acceleration_output_equals_second_state_derivative(vehicle):
