@@ -285,6 +285,26 @@ def test_a_diverging_run_is_reported_with_its_time_and_the_others_finish(vehicle
         assert r.ok and rel_diff(r.series, single(runs[0], plant)) <= (0.0 if plant == "physics" else 1e-9)
 
 
+def test_a_diverging_output_feedback_run_is_reported_as_alone_at_its_first_step(vehicle):
+    # the linear batch checks divergence a chunk of steps at a time: the reported step and state
+    # must still be the one-run twin's first, here with a delayed controller state, sensor noise,
+    # a controller slower than the step and an actuator delay
+    ctrl = lqg(quarter_car(vehicle), delayed_fraction=0.5)
+    bad = dataclasses.replace(ctrl, Ck=-50 * ctrl.Ck)  # positive feedback
+    act = ActuatorSpec(umax=float("inf"), delay=2e-3)
+    runs = [
+        Run(vehicle, BUMP, speed=25 / 3.6, duration=2.0, controller=c, actuator=act, controller_rate_hz=500.0,
+            sensor_noise={"susp_defl": 1e-4}, seed=3)
+        for c in (ctrl, bad, ctrl)
+    ]  # fmt: skip
+    res = simulate_batch(runs, plant="linear", keep_series=True)
+    with pytest.raises(SimulationDiverged) as alone:
+        single(runs[1], "linear")
+    assert str(res[1].error) == str(alone.value) and res[1].error.time == alone.value.time
+    assert res[0].ok and rel_diff(res[0].series, single(runs[0], "linear")) <= 1e-9
+    assert all(np.array_equal(res[0].series[k], res[2].series[k]) for k in res[0].series)
+
+
 def test_bad_input_is_the_runs_error_and_a_bad_call_is_refused(vehicle):
     good = Run(vehicle, BUMP, speed=25 / 3.6, duration=0.2)
     coarse = dataclasses.replace(good, controller_rate_hz=300.0)  # not a whole number of steps

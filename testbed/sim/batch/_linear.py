@@ -3,23 +3,32 @@
 Each run keeps its own ZOH matrices (its own ms, kt, ...: :class:`testbed.sim.linear_twin.Modes`),
 road, actuator chain, noise and controller; the runs of a group share the step, the number of
 steps, the controller rate, the state order, the sensor and the controller's structure (kind,
-order, delayed state or not). The step's arrays are batch-first, ``(B, ...)``, a run's vector
-contiguous; the logged chunks handed to the sinks are batch-last, ``(..., B)``.
+order, delayed state or not). Arrays are batch-first, ``(..., B, ...)``, a run's vector contiguous.
 
-Per step k, with the joint vector ``z = [w, 1, x, xk]`` of each run (w the road's ZOH rate):
+A step's joint vector per run is ``z = [w, 1, u, x, xk, u_cmd, a, f]`` (:class:`_Layout`): the road's
+ZOH rate w, the force u applied over the step, the plant state x and the controller state xk at its
+start, the command of the current controller sample, and the outputs body acceleration a and
+bearing force f of the step before. Per step k, one product per run gives the next step's vector:
 
-    [x'_less_u; xk_next; u_cmd_j] = G_mode z                  (one product: plant and controller rows)
-    every controller sample j:  (+ Gy noise_j, + Gd xk(t_j - d): separate products added after)
-    u  = max(min(lambda_k u_cmd[src_k], umax), -umax)         (0 before the first command)
-    x' = x'_less_u + Bu u                                     (exact ZOH of the run's contact/air mode)
+    u = max(min(lambda_k u_cmd[src_k], umax), -umax)          (0 before the first command)
+    [x'; xk'; u_cmd'; a_k; f_k] = G_mode [w, 1, u, x, xk]       (one BLAS dgemv per run)
 
-Between samples xk is held and the product's controller rows are not used. Every matrix-vector
-product is one BLAS ``dgemv`` per run, called by numpy's stacked matmul with arguments that do
-not depend on the batch (:class:`_Product`): a run's result is bit-for-bit the same whatever
-batch it is in, and equal to the one-run twin's to rounding (its sums are grouped otherwise).
-Runs whose tyre leaves or meets the road within a step are integrated by the one-run twin's exact
-split (:func:`testbed.sim.linear_twin.split_step`); the rest stay vectorised. A run that diverges
-is reported with the one-run twin's error and frozen at zero; the others go on.
+with ``u_cmd' = Ck xk'`` (output feedback, the command of the next sample; the noise and delayed
+terms of a sample are separate products added after, to ``xk'`` and ``u_cmd'`` alike) or ``K x'``
+(state feedback, its noise added when the command is read). The command needs only the state at
+the start of the step, so the force can go into the product and a step is one product and a few
+operations on ``(B,)`` vectors. Between samples xk and u_cmd are held. The vectors of a chunk of
+:data:`CHUNK` steps are rows of one array, so the state is not copied to be logged, and the
+outputs and the divergence check (:data:`testbed.sim.linear_twin.DIVERGED_M`) are computed a chunk
+at a time.
+
+Every product is one ``dgemv`` per run with arguments that do not depend on the batch
+(:class:`_Product`): a run's result is bit-for-bit the same whatever batch it is in, and equal to the
+one-run twin's to rounding (its sums are grouped otherwise). Runs whose tyre leaves or meets the
+road within a step are integrated by the one-run twin's exact split
+(:func:`testbed.sim.linear_twin.split_step`); the rest stay vectorised. A run that diverges is
+reported with the one-run twin's error (its first step beyond the limit) and frozen at zero from the
+end of that chunk; the others go on.
 """
 
 from __future__ import annotations
@@ -32,7 +41,7 @@ from testbed.sim.linear_twin import DIVERGED_M, Modes, divergence, split_step
 from testbed.sim.prepare import Prepared
 from testbed.sim.sampled_controller import Discrete, delay_lags
 
-CHUNK = 256  # steps of logged state handed to the sink at a time
+CHUNK = 32  # steps per block of vectors (and of outputs handed to the sink)
 
 
 class _Product:
@@ -74,17 +83,47 @@ class _Product:
         return out
 
 
-def _plant_rows(disc: tuple[np.ndarray, np.ndarray], n: int, cols: int) -> tuple[np.ndarray, np.ndarray]:
-    """(n, cols) rows of x' over the joint vector ``[w, 1, x, ...]`` but u, and u's column ``Bd[:, 1]``."""
+class _Layout:
+    """Column indices of the joint vector ``z = [w, 1, u, x (n), xk (nk), u_cmd (with a controller), a, f]``.
+
+    The product reads ``z[:cin] = [w, 1, u, x, xk]`` of step k and writes ``z[X:]`` of step k + 1."""
+
+    W, ONE, U, X = 0, 1, 2, 3
+
+    def __init__(self, n: int, nk: int, has_cmd: bool):
+        self.n, self.nk = n, nk
+        self.cin = self.X + n + nk
+        self.cmd = self.cin if has_cmd else None
+        self.acc = self.cin + int(has_cmd)
+        self.bear, self.width = self.acc + 1, self.acc + 2
+
+
+def _plant_rows(disc: tuple[np.ndarray, np.ndarray], lay: _Layout) -> np.ndarray:
+    """(n, cin): x' of one contact mode over ``[w, 1, u, x, xk]``."""
     Ad, Bd = disc
-    rows = np.zeros((n, cols))
-    rows[:, 0], rows[:, 1], rows[:, 2 : 2 + n] = Bd[:, 0], Bd[:, 2], Ad
-    return rows, Bd[:, 1]
+    rows = np.zeros((lay.n, lay.cin))
+    rows[:, lay.W], rows[:, lay.ONE], rows[:, lay.U] = Bd[:, 0], Bd[:, 2], Bd[:, 1]
+    rows[:, lay.X : lay.X + lay.n] = Ad
+    return rows
+
+
+def _output_rows(p: Prepared, lay: _Layout) -> np.ndarray:
+    """(2, cin): body acceleration ``C1 x + D1 u`` and bearing force ``C2[2] x + D2[2] u`` of the step."""
+    rows = np.zeros((2, lay.cin))
+    rows[0, lay.U], rows[0, lay.X : lay.X + lay.n] = p.lin.D1[0, 0], p.lin.C1[0]
+    rows[1, lay.U], rows[1, lay.X : lay.X + lay.n] = p.lin.D2[2, 0], p.lin.C2[2]
+    return rows
+
+
+def _with_command(G: np.ndarray, Ck: np.ndarray) -> np.ndarray:
+    """``[G; Ck G]``: a term of xk' and of the command ``Ck xk'`` it makes."""
+    return np.vstack([G, Ck @ G])
 
 
 class Controllers:
-    """The group's sampled controllers: their rows of the fused product (``ctrl_rows``, over
-    ``[x, xk]``) and what a sample adds to them (:meth:`after`): the noise's term, the delayed state's.
+    """The group's sampled controllers: their rows of the fused product (:meth:`rows`), the command
+    of a sample (:meth:`command`) and what a sample adds to xk' and u_cmd' (:meth:`after`): the
+    noise's term, the delayed state's.
 
     The noise is a product of its own, added to every run of the group (an exact ``+ 0`` for a run
     without noise): inside the fused product it would change the product's size, and so its
@@ -93,27 +132,42 @@ class Controllers:
     def __init__(self, preps: list[Prepared], discrete: list[Discrete | None]):
         p0 = preps[0]
         self.kind, self.nk = p0.controller.kind, p0.controller.order
-        same = all(p.controller is p0.controller for p in preps)
-        self.uses_delay = self.kind == "output_feedback" and discrete[0].uses_delay
+        self.n, same = p0.lin.n, all(p.controller is p0.controller for p in preps)
+        self.hold = self.kind == "output_feedback"  # xk and u_cmd held between samples
+        self.uses_delay = self.hold and discrete[0].uses_delay
         self.noise = None  # (samples, B, m): noise_j of every run (0 for a run without)
         if any(p.noise is not None for p in preps):
             self.noise = np.zeros((p0.samples, len(preps), p0.sensor.shape[0]))
             for b, p in enumerate(preps):
                 if p.noise is not None:
                     self.noise[:, b] = p.noise
-        if self.kind == "output_feedback":
+        if self.hold:
             S = p0.sensor  # rows of the identity: Gy S places Gy's columns, exactly
-            self.ctrl_rows = [_k(dz.Phi, dz.Gy @ S, dz.Ck) for dz in discrete]
-            self.Kn = _Product([_noise_k(dz.Gy) for dz in discrete], same)
+            self._of_rows = [_with_command(np.hstack([dz.Gy @ S, dz.Phi]), dz.Ck) for dz in discrete]
+            self.Kn = _Product([_with_command(dz.Gy, dz.Ck) for dz in discrete], same)
             if self.uses_delay:
-                self.K0 = _Product([_k(dz.Phi0, dz.Gy0 @ S, dz.Ck) for dz in discrete], same)
-                self.Kn0 = _Product([_noise_k(dz.Gy0) for dz in discrete], same)
-                self.Gd = _Product([dz.Gd for dz in discrete], same)
+                self.K0 = _Product([_with_command(np.hstack([dz.Gy0 @ S, dz.Phi0]), dz.Ck) for dz in discrete], same)
+                self.Kn0 = _Product([_with_command(dz.Gy0, dz.Ck) for dz in discrete], same)
+                self.Gd = _Product([_with_command(dz.Gd, dz.Ck) for dz in discrete], same)
                 self._delay_setup(preps)
-        else:  # state feedback: u = K (x + noise)
-            self.ctrl_rows = [p.controller.K for p in preps]
-            self.Kn = _Product(self.ctrl_rows, same)
-        self.extras = self.noise is not None or self.uses_delay
+        else:  # state feedback: u_cmd = K (x + noise)
+            self.K = [p.controller.K for p in preps]
+            self.Kn = _Product(self.K, same)
+        self.extras = self.hold and (self.noise is not None or self.uses_delay)
+        self.noisy_command = not self.hold and self.noise is not None
+
+    def rows(self, b: int, plant_rows: np.ndarray, lay: _Layout) -> np.ndarray:
+        """Run b's rows of the fused product over ``[w, 1, u, x, xk]``: ``[xk'; u_cmd']``, or the
+        state feedback's ``u_cmd' = K x'`` (through the run's plant rows of its current mode)."""
+        if not self.hold:
+            return self.K[b] @ plant_rows
+        rows = np.zeros((self.nk + 1, lay.cin))
+        rows[:, lay.X :] = self._of_rows[b]
+        return rows
+
+    def command(self, j: int, cmd: np.ndarray) -> np.ndarray:
+        """u_cmd of sample j (B,) from ``cmd``, the vector's u_cmd column (the state feedback's noise added)."""
+        return cmd + self.Kn(self.noise[j])[:, 0] if self.noisy_command else cmd
 
     def _delay_setup(self, preps: list[Prepared]) -> None:
         lags = [delay_lags(p.sample_delays, p.sample_every * p.dt) for p in preps]
@@ -123,19 +177,18 @@ class Controllers:
         self.hist = np.zeros((self.ring, len(preps), self.nk))
         self.col = np.arange(len(preps))
         self.delayed = np.zeros((len(preps), self.nk))
-        self.add = np.zeros((len(preps), self.nk))
+        self.add = np.zeros((len(preps), self.nk + 1))
 
     def after(self, j: int, zc: np.ndarray, R: np.ndarray) -> None:
-        """Sample j's noise and delayed terms: ``R`` = ``[xk_next, u_cmd_j]`` (B, nk + 1), the fused
+        """Sample j's noise and delayed terms: ``R`` = ``[xk', u_cmd']`` (B, nk + 1), the fused
         product's over ``zc = [x, xk]`` (B, n + nk), completed in place."""
         if self.noise is not None:
             R += self.Kn(self.noise[j])
         if not self.uses_delay:
             return
-        nk = self.nk
-        self.hist[j % self.ring] = zc[:, zc.shape[1] - nk :]
+        self.hist[j % self.ring] = zc[:, self.n :]
         self._delayed(j, out=self.delayed)
-        R[:, :nk] += self.Gd(self.delayed, out=self.add)
+        R += self.Gd(self.delayed, out=self.add)
         zero = self.zero[j]
         if zero.any():  # d(t_j) = 0: Ak + Akd discretised together, no delayed term
             alt = self.K0(zc)
@@ -158,32 +211,18 @@ class Controllers:
             self.hist[:, b] = 0.0
 
 
-def _k(Phi: np.ndarray, GyS: np.ndarray, Ck: np.ndarray) -> np.ndarray:
-    """(nk + 1, n + nk): [x; xk] -> [Phi xk + Gy S x; Ck xk]."""
-    nk, n = Phi.shape[0], GyS.shape[1]
-    K = np.zeros((nk + 1, n + nk))
-    K[:nk, :n], K[:nk, n:], K[nk, n:] = GyS, Phi, Ck
-    return K
-
-
-def _noise_k(Gy: np.ndarray) -> np.ndarray:
-    """(nk + 1, m): noise_j -> [Gy noise_j; 0]."""
-    return np.vstack([Gy, np.zeros((1, Gy.shape[1]))])
-
-
 class _Slot:
-    """Views of one row ``z`` (B, L) of the two-row ring: a step's joint vector
-    ``[w, 1, x (n), xk (nk), u_cmd (1 with a controller)]`` per run. The fused product maps its first
-    ``cin`` entries (all but ``u_cmd``) to the entries from ``x`` on of the next step's vector:
-    ``[x' less u's term, xk_next, u_cmd]``."""
+    """Views of one step's vectors ``z`` (B, width) (:class:`_Layout`): ``inp`` the product's
+    vectors, ``out`` where the product writes the next step's."""
 
-    def __init__(self, z: np.ndarray, n: int, nk: int, it: int):
-        cin = 2 + n + nk
-        self.z, self.w, self.x, self.xt = z, z[:, 0], z[:, 2 : 2 + n], z[:, 2 + it]
-        self.inp = z[:, :cin, None]  # (B, cin, 1): the product's vectors
-        self.out = z[:, 2:, None]  # (B, L - 2, 1): where the product writes
-        self.zc, self.xk, self.R = z[:, 2:cin], z[:, 2 + n : cin], z[:, 2 + n :]
-        self.ucmd = z[:, cin] if z.shape[1] > cin else None
+    def __init__(self, z: np.ndarray, lay: _Layout, it: int):
+        X, n = lay.X, lay.n
+        self.z, self.w, self.u, self.x, self.xt = z, z[:, lay.W], z[:, lay.U], z[:, X : X + n], z[:, X + it]
+        self.inp = z[:, : lay.cin, None]  # (B, cin, 1)
+        self.out = z[:, X:, None]  # (B, width - X, 1)
+        self.zc = z[:, X : lay.cin]  # [x, xk]
+        if lay.cmd is not None:
+            self.R, self.cmd = z[:, X + n : lay.cmd + 1], z[:, lay.cmd]  # [xk, u_cmd], u_cmd
 
 
 class LinearGroup:
@@ -196,19 +235,11 @@ class LinearGroup:
         self.modes = [Modes.of(p.vehicle, p.lin, p.dt) for p in preps]
         self.it = self.modes[0].it
         self.ctrl = None if p0.controller.kind == "passive" else Controllers(preps, discrete)
-        self.nk = nk = p0.controller.order
-        cin = 2 + n + nk
-        ring = np.zeros((2, B, cin + int(self.ctrl is not None)))
-        ring[:, :, 1] = 1.0
-        self.slots = [_Slot(ring[0], n, nk, self.it), _Slot(ring[1], n, nk, self.it)]
-        self.cur = 0  # the slot holding the state at the start of the next step
-        plant = [_plant_rows(md.zoh_of(0), n, cin) for md in self.modes]
-        rows = [pr for pr, _ in plant]
-        if self.ctrl is not None:
-            pad = np.zeros((nk + 1, 2))
-            rows = [np.vstack([pr, np.hstack([pad, cr])]) for pr, cr in zip(rows, self.ctrl.ctrl_rows)]
-        self.G = _Product(rows, False)  # per run: its plant rows change with its contact mode
-        self.Pu = np.stack([pu for _, pu in plant])  # (B, n)
+        self.lay = lay = _Layout(n, p0.controller.order, self.ctrl is not None)
+        self.Z = np.zeros((CHUNK + 1, B, lay.width))  # row r: the vectors of step k0 + r of the chunk
+        self.Z[:, :, lay.ONE] = 1.0
+        self.slots = [_Slot(z, lay, self.it) for z in self.Z]
+        self.G = _Product([self._rows(b, 0) for b in range(B)], False)  # per run: its rows change with its mode
         self.lift = np.array([md.lift for md in self.modes])
         self.one_sided = np.array([p.one_sided for p in preps])
         self.air = np.zeros(B, dtype=bool)
@@ -217,114 +248,108 @@ class LinearGroup:
         self.U = np.zeros((p0.samples + 1, B))  # row j + 1: u_cmd of sample j; row 0 the zero before any
         self.inputs = ChunkInputs(preps, CHUNK, j_stride=B, b_stride=1)
         self.inputs.need_dist = False  # set by run() when the sink keeps the distance column
-        self.out = _Outputs(preps, self.modes, self.one_sided.copy())
+        self.out = _Outputs(preps, self.modes, self.one_sided.copy(), lay)
         self.errors: list[SimulationDiverged | None] = [None] * B
+
+    def _rows(self, b: int, mode: int) -> np.ndarray:
+        """Run b's fused rows in contact mode ``mode``: ``[x'; xk'; u_cmd'; a; f]`` over ``[w, 1, u, x, xk]``."""
+        plant = _plant_rows(self.modes[b].zoh_of(mode), self.lay)
+        ctrl = [] if self.ctrl is None else [self.ctrl.rows(b, plant, self.lay)]
+        return np.vstack([plant, *ctrl, _output_rows(self.preps[b], self.lay)])
 
     def run(self, sink) -> list[SimulationDiverged | None]:
         """Step every run to the end, handing each chunk of outputs to ``sink``; the errors per run."""
-        B, n = len(self.preps), self.n
-        Xc, Uc = np.empty((n, CHUNK, B)), np.zeros((CHUNK, B))  # state-first: each state's chunk contiguous
         self.inputs.need_dist = sink.needs is None or "distance" in sink.needs
+        Z = self.Z
         with np.errstate(over="ignore", invalid="ignore"):
             for k0 in range(0, self.steps, CHUNK):
                 k1 = min(k0 + CHUNK, self.steps)
-                self.inputs.load(k0, k1)
-                self._steps(k0, k1, Xc, Uc)
                 c = k1 - k0
-                sink.add(k0, k1, self.out.columns(k0, k1, Xc[:, :c], Uc[:c], self.U, self.inputs, sink.needs))
+                self.inputs.load(k0, k1)
+                Z[:c, :, self.lay.W] = self.inputs.w[:c]
+                self._steps(k0, k1)
+                self._check(k0, c)
+                sink.add(k0, k1, self.out.columns(k0, k1, Z, self.U, self.inputs, sink.needs))
+                Z[0] = Z[c]  # the vectors at the start of the next chunk
         return self.errors
 
-    def _steps(self, k0: int, k1: int, Xc: np.ndarray, Uc: np.ndarray) -> None:
-        """Steps k0..k1-1 (the chunk loaded in ``self.inputs``), logging x and u into ``Xc``, ``Uc``."""
-        B, n, se, slots, M = len(self.preps), self.n, self.se, self.slots, self.G.M
-        Pu, ctrl, U, matmul = self.Pu, self.ctrl, self.U, np.matmul
-        Uf, umax, neg_umax = U.reshape(-1), self.umax, -self.umax
-        w, idx, gain = self.inputs.w, self.inputs.idx, self.inputs.gain
-        lift, air, split = self.lift, self.air, bool(self.one_sided.any())
-        absx, tmp, gt = np.empty((B, n)), np.empty((B, n)), np.empty(B, dtype=bool)
-        greater, not_equal, count, amax = np.greater, np.not_equal, np.count_nonzero, np.maximum.reduce
-        extras = ctrl is not None and ctrl.extras
-        cur = self.cur
-        for k in range(k0, k1):
-            r = k - k0
-            s, t = slots[cur], slots[1 - cur]
-            cur = 1 - cur
-            s.w[...] = w[r]
-            Xc[:, r] = s.x.T
-            tx = t.x
-            matmul(M, s.inp, out=t.out)  # [x' less u's term, xk_next, u_cmd] of every run
+    def _steps(self, k0: int, k1: int) -> None:
+        """Steps k0..k1-1 (the chunk loaded in ``self.inputs``): row r + 1 of the block from row r."""
+        slots, M, ctrl, U, se = self.slots, self.G.M, self.ctrl, self.U, self.se
+        matmul, minimum, maximum, greater, not_equal, count = (
+            np.matmul, np.minimum, np.maximum, np.greater, np.not_equal, np.count_nonzero
+        )  # fmt: skip
+        Uf, umax, neg_umax, u = U.reshape(-1), self.umax, -self.umax, np.empty(len(self.preps))
+        idx, gain = self.inputs.idx, self.inputs.gain
+        lift, air, split, gt = self.lift, self.air, bool(self.one_sided.any()), np.empty(len(self.preps), dtype=bool)
+        extras, hold, noisy = (ctrl.extras, ctrl.hold, ctrl.noisy_command) if ctrl is not None else (False,) * 3
+        sample = False
+        for r in range(k1 - k0):
+            k = k0 + r
+            s, t = slots[r], slots[r + 1]
             if ctrl is not None:
-                if k % se == 0:
-                    if extras:
-                        ctrl.after(k // se, s.zc, t.R)
-                    U[k // se + 1] = t.ucmd
-                else:
-                    t.xk[...] = s.xk  # xk held between samples
-                u = Uc[r]
+                sample = k % se == 0
+                if sample:
+                    U[k // se + 1] = ctrl.command(k // se, s.cmd) if noisy else s.cmd
                 Uf.take(idx[r], out=u)
                 u *= gain[r]
-                np.minimum(u, umax, out=u)
-                np.maximum(u, neg_umax, out=u)
-                np.multiply(Pu, u[:, None], out=tmp)
-                np.add(tx, tmp, out=tx)
+                minimum(u, umax, out=u)
+                maximum(u, neg_umax, out=s.u)
+            matmul(M, s.inp, out=t.out)
+            if sample:
+                if extras:
+                    ctrl.after(k // se, s.zc, t.R)
+            elif hold:
+                t.R[...] = s.R  # xk and its command held between samples
             if split:
                 greater(t.xt, lift, out=gt)
                 if self.n_air:
                     not_equal(gt, air, out=gt)
                 if count(gt):
-                    self._split(k, s, Uc[r], tx)
-            if not amax(np.abs(tx, out=absx), axis=None) <= DIVERGED_M:  # NaN fails it too
-                self._diverged(k, t)
-        self.cur = cur
+                    self._split(s, t)
 
-    def _split(self, k: int, s: _Slot, u: np.ndarray, Xn: np.ndarray) -> None:
-        """Runs whose tyre crosses the lift-off deflection in step k: the exact one-run split."""
-        cross = (Xn[:, self.it] > self.lift) != self.air
+    def _split(self, s: _Slot, t: _Slot) -> None:
+        """Runs whose tyre crosses the lift-off deflection in this step: the exact one-run split."""
+        cross = (t.xt > self.lift) != self.air
         cross &= self.one_sided
         for b in np.flatnonzero(cross):
-            inp = np.array([s.w[b], u[b], 1.0])
-            Xn[b], mode, _ = split_step(self.modes[b], int(self.air[b]), s.x[b].copy(), inp)
+            if not np.all(np.abs(s.x[b]) <= DIVERGED_M):
+                continue  # diverged earlier in the chunk: reported and frozen at its end
+            inp = np.array([s.w[b], s.u[b], 1.0])
+            t.x[b], mode, _ = split_step(self.modes[b], int(self.air[b]), s.x[b].copy(), inp)
+            if self.ctrl is not None and not self.ctrl.hold:
+                t.cmd[b] = float(self.ctrl.K[b][0] @ t.x[b])  # the next command from the split state
             if mode != self.air[b]:
                 self.air[b] = bool(mode)
                 self.n_air += 1 if mode else -1
-                self.G.M[b, : self.n], self.Pu[b] = _plant_rows(
-                    self.modes[b].zoh_of(mode), self.n, 2 + self.n + self.nk
-                )
+                self.G.M[b, : self.G.r] = self._rows(b, int(mode))
 
-    def _diverged(self, k: int, t: _Slot) -> None:
-        Xn = t.x
-        bad = ~np.all(np.isfinite(Xn), axis=1) | np.any(np.abs(Xn) > DIVERGED_M, axis=1)
-        for b in np.flatnonzero(bad):
-            self.errors[b] = divergence(Xn[b], k, self.dt, self.states)
+    def _check(self, k0: int, c: int) -> None:
+        """Runs whose state after a step of the chunk is non-finite or beyond DIVERGED_M: reported
+        at their first such step (as the one-run twin) and frozen at zero."""
+        X = self.Z[1 : c + 1, :, self.lay.X : self.lay.X + self.n]  # (c, B, n): the state after each step
+        if X.max() <= DIVERGED_M and X.min() >= -DIVERGED_M:  # NaN fails both
+            return
+        bad = ~(np.abs(X) <= DIVERGED_M)
+        for b in np.flatnonzero(bad.any(axis=(0, 2))):
+            r = int(np.argmax(bad[:, b].any(axis=1)))
+            self.errors[b] = divergence(X[r, b], k0 + r, self.dt, self.states)
             self.G.M[b] = 0.0  # frozen at zero: the state stays exactly 0 from here on
-            self.Pu[b] = 0.0
-            t.z[b, 2:] = 0.0
+            self.Z[c, b, self.lay.U :] = 0.0
             self.n_air -= int(self.air[b])
             self.one_sided[b] = self.air[b] = False
             if self.ctrl is not None:
                 self.ctrl.freeze(b)
 
 
-def _rows_dot(X: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """``out[k, b] = sum_i X[i, k, b] C[i, b]`` summed i = 0, 1, ... in order, elementwise along the runs."""
-    out = X[0] * C[0]
-    for i in range(1, X.shape[0]):
-        out += X[i] * C[i]
-    return out
-
-
 class _Outputs:
     """The one-run twin's output columns (:meth:`testbed.sim.linear_twin.LinearTwin.series`) for chunks of a group."""
 
-    def __init__(self, preps: list[Prepared], modes: list[Modes], clip: np.ndarray):
+    def __init__(self, preps: list[Prepared], modes: list[Modes], clip: np.ndarray, lay: _Layout):
         lin0 = preps[0].lin
-        self.it, self.se = modes[0].it, preps[0].sample_every
+        self.lay, self.it, self.se = lay, modes[0].it, preps[0].sample_every
         self.isd = lin0.state_index("susp_defl")
         self.imd = lin0.state_index("motor_defl") if "motor_defl" in lin0.states else None
-        self.C1 = np.stack([p.lin.C1[0] for p in preps], axis=-1)
-        self.C2 = np.stack([p.lin.C2[2] for p in preps], axis=-1)
-        self.D1 = np.array([p.lin.D1[0, 0] for p in preps])
-        self.D2 = np.array([p.lin.D2[2, 0] for p in preps])
         self.kt = np.array([p.vehicle.kt for p in preps])
         self.static = np.array([md.static for md in modes])
         self.clip = clip  # one-sided tyre: the dynamic tyre load is clipped at minus the static load
@@ -332,26 +357,25 @@ class _Outputs:
         self.speed = np.array([float(p.speed) for p in preps])
 
     def columns(
-        self, k0: int, k1: int, X: np.ndarray, Ua: np.ndarray, U: np.ndarray, inputs: ChunkInputs, needs
+        self, k0: int, k1: int, Z: np.ndarray, U: np.ndarray, inputs: ChunkInputs, needs
     ) -> dict[str, np.ndarray]:
-        """Columns of steps k0..k1-1 as (k1 - k0, B) from the states ``X`` (n, k1 - k0, B) before each
-        step, the applied forces ``Ua``, the command samples ``U`` (row j + 1: sample j) and the chunk's
+        """Columns of steps k0..k1-1 as (k1 - k0, B) from the block ``Z`` of the chunk's vectors (row r
+        at the start of step k0 + r), the command samples ``U`` (row j + 1: sample j) and the chunk's
         inputs; only the columns in ``needs`` (None: all)."""
-        it, c = self.it, k1 - k0
-        tyre = -self.kt * X[it]
-        out = {}
+        c, lay = k1 - k0, self.lay
+        now, after = Z[:c], Z[1 : c + 1]  # the step's vectors; the next step's (the step's outputs)
+        tyre_defl = now[:, :, lay.X + self.it]
+        out = {"susp_defl": now[:, :, lay.X + self.isd], "tyre_defl": tyre_defl}
         if needs is None:
-            out = {"road_height": inputs.h[:c], "susp_defl": X[self.isd], "tyre_defl": X[it]}
-            out |= {"distance": inputs.dist[:c], "speed": np.broadcast_to(self.speed, Ua.shape)}
-        else:
-            out = {"susp_defl": X[self.isd], "tyre_defl": X[it]}
+            out = {"road_height": inputs.h[:c], **out}
+            out |= {"distance": inputs.dist[:c], "speed": np.broadcast_to(self.speed, (c, len(self.speed)))}
+        tyre = -self.kt * tyre_defl
         clipped = np.maximum(tyre, -self.static)
         out["dynamic_tyre_load"] = clipped if self.all_clip else np.where(self.clip, clipped, tyre)
         if self.imd is not None:
-            out["motor_defl"] = X[self.imd]
-        out["body_acc"] = _rows_dot(X, self.C1) + self.D1 * Ua
-        out["bearing_force"] = _rows_dot(X, self.C2) + self.D2 * Ua
+            out["motor_defl"] = now[:, :, lay.X + self.imd]
+        out["body_acc"], out["bearing_force"] = after[:, :, lay.acc], after[:, :, lay.bear]
         if needs is None:
             out["u_cmd"] = U[1 + np.arange(k0, k1) // self.se]
-        out["u_applied"] = Ua
+        out["u_applied"] = now[:, :, lay.U]
         return out
