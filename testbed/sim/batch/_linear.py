@@ -84,22 +84,33 @@ class _Product:
 
 
 class _Layout:
-    """Column indices of the joint vector ``z = [w, 1, u, x (n), xk (nk), u_cmd (with a controller), a, f]``.
+    """Column indices of the joint vector ``z = [w, 1, u, x (n), xk (nk), u_cmd (with a controller), a, f]``
+    and the fused product's shape.
 
-    The product reads ``z[:cin] = [w, 1, u, x, xk]`` of step k and writes ``z[X:]`` of step k + 1."""
+    The product reads ``z[:cin] = [w, 1, u, x, xk]`` of step k and writes ``z[X : X + rows]`` of step
+    k + 1. ``cin`` and ``rows`` are padded to multiples of 4 (zero columns over whatever follows,
+    zero rows into spare columns at the end): OpenBLAS's gemv kernels work in blocks of 4, and a
+    15 x 15 product per run costs about 1.4 times a 16 x 16 one here."""
 
     W, ONE, U, X = 0, 1, 2, 3
 
     def __init__(self, n: int, nk: int, has_cmd: bool):
         self.n, self.nk = n, nk
-        self.cin = self.X + n + nk
-        self.cmd = self.cin if has_cmd else None
-        self.acc = self.cin + int(has_cmd)
-        self.bear, self.width = self.acc + 1, self.acc + 2
+        self.end = self.X + n + nk  # the end of [w, 1, u, x, xk]
+        self.cmd = self.end if has_cmd else None
+        self.acc = self.end + int(has_cmd)
+        self.bear = self.acc + 1
+        self.rows = _up4(self.bear + 1 - self.X)
+        self.cin = _up4(self.end)
+        self.width = max(self.X + self.rows, self.cin)
+
+
+def _up4(k: int) -> int:
+    return -(-k // 4) * 4
 
 
 def _plant_rows(disc: tuple[np.ndarray, np.ndarray], lay: _Layout) -> np.ndarray:
-    """(n, cin): x' of one contact mode over ``[w, 1, u, x, xk]``."""
+    """(n, cin): x' of one contact mode over ``[w, 1, u, x, xk, pad]``."""
     Ad, Bd = disc
     rows = np.zeros((lay.n, lay.cin))
     rows[:, lay.W], rows[:, lay.ONE], rows[:, lay.U] = Bd[:, 0], Bd[:, 2], Bd[:, 1]
@@ -162,7 +173,7 @@ class Controllers:
         if not self.hold:
             return self.K[b] @ plant_rows
         rows = np.zeros((self.nk + 1, lay.cin))
-        rows[:, lay.X :] = self._of_rows[b]
+        rows[:, lay.X : lay.end] = self._of_rows[b]
         return rows
 
     def command(self, j: int, cmd: np.ndarray) -> np.ndarray:
@@ -219,8 +230,8 @@ class _Slot:
         X, n = lay.X, lay.n
         self.z, self.w, self.u, self.x, self.xt = z, z[:, lay.W], z[:, lay.U], z[:, X : X + n], z[:, X + it]
         self.inp = z[:, : lay.cin, None]  # (B, cin, 1)
-        self.out = z[:, X:, None]  # (B, width - X, 1)
-        self.zc = z[:, X : lay.cin]  # [x, xk]
+        self.out = z[:, X : X + lay.rows, None]  # (B, rows, 1)
+        self.zc = z[:, X : lay.end]  # [x, xk]
         if lay.cmd is not None:
             self.R, self.cmd = z[:, X + n : lay.cmd + 1], z[:, lay.cmd]  # [xk, u_cmd], u_cmd
 
@@ -255,7 +266,8 @@ class LinearGroup:
         """Run b's fused rows in contact mode ``mode``: ``[x'; xk'; u_cmd'; a; f]`` over ``[w, 1, u, x, xk]``."""
         plant = _plant_rows(self.modes[b].zoh_of(mode), self.lay)
         ctrl = [] if self.ctrl is None else [self.ctrl.rows(b, plant, self.lay)]
-        return np.vstack([plant, *ctrl, _output_rows(self.preps[b], self.lay)])
+        rows = np.vstack([plant, *ctrl, _output_rows(self.preps[b], self.lay)])
+        return np.vstack([rows, np.zeros((self.lay.rows - rows.shape[0], self.lay.cin))])
 
     def run(self, sink) -> list[SimulationDiverged | None]:
         """Step every run to the end, handing each chunk of outputs to ``sink``; the errors per run."""
