@@ -295,14 +295,13 @@ class LinearGroup:
         idx, gain = self.inputs.idx, self.inputs.gain
         lift, air, split, gt = self.lift, self.air, bool(self.one_sided.any()), np.empty(len(self.preps), dtype=bool)
         extras, hold, noisy = (ctrl.extras, ctrl.hold, ctrl.noisy_command) if ctrl is not None else (False,) * 3
-        sample = False
         for r in range(k1 - k0):
             k = k0 + r
             s, t = slots[r], slots[r + 1]
+            sample = ctrl is not None and k % se == 0
+            if sample:
+                U[k // se + 1] = ctrl.command(k // se, s.cmd) if noisy else s.cmd
             if ctrl is not None:
-                sample = k % se == 0
-                if sample:
-                    U[k // se + 1] = ctrl.command(k // se, s.cmd) if noisy else s.cmd
                 Uf.take(idx[r], out=u)
                 u *= gain[r]
                 minimum(u, umax, out=u)
