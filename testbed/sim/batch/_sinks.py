@@ -5,6 +5,9 @@ every run as ``(k1 - k0, nrun)`` arrays (time first, run last). :class:`SeriesSi
 :class:`MetricsSink` keeps only what :func:`testbed.metrics.series_metrics` needs: running sums
 of squares, peaks and the lift-off count per signal, and the whole ``body_acc`` (the Wk weighting
 is computed in the frequency domain over the record), so memory per run is one column, not twelve.
+A peak is read off the squares the sum of squares needs (:func:`_peak_of_squares`), and the lift-off
+count is only taken in a chunk where a run's tyre load reaches the threshold: the same numbers for
+fewer passes over the chunk.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ class MetricsSink:
         self.nrun, self.steps = nrun, steps
         self.sumsq: dict[str, np.ndarray] = {}
         self.peak: dict[str, np.ndarray] = {}
-        self.body_acc = np.empty((steps, nrun))
+        self.body_acc = np.empty((nrun, steps))  # run-major: metrics() reads a run's record contiguous
         self.tyre_peak = np.zeros(nrun)
         self.lifted = np.zeros(nrun, dtype=np.int64)
         self.static: np.ndarray | None = None
@@ -57,18 +60,24 @@ class MetricsSink:
         self.static = np.asarray(static, dtype=float)
 
     def add(self, k0: int, k1: int, cols: Mapping[str, np.ndarray]) -> None:
-        self.body_acc[k0:k1] = cols["body_acc"]
+        self.body_acc[:, k0:k1] = cols["body_acc"].T
+        sq = self._squares(k1 - k0)
         for name in SIGNALS:
             if name == "body_acc" or name not in cols:
                 continue
             chunk = cols[name]
             if name not in self.sumsq:
                 self.sumsq[name], self.peak[name] = np.zeros(self.nrun), np.zeros(self.nrun)
-            self.sumsq[name] += _sum_of_squares(chunk, self._squares(chunk.shape[0]))
-            np.maximum(self.peak[name], _peak(chunk), out=self.peak[name])
+            self.sumsq[name] += _sum_of_squares(chunk, sq)
+            peak = _peak_of_squares(chunk, sq)  # sq holds this chunk's squares
+            np.maximum(self.peak[name], peak, out=self.peak[name])
+            if name == "dynamic_tyre_load":
+                dyn_peak = peak
         np.maximum(self.tyre_peak, _peak(cols["tyre_defl"]), out=self.tyre_peak)
-        dyn = cols["dynamic_tyre_load"]
-        self.lifted += np.count_nonzero(dyn <= -self.static * (1 - 1e-9), axis=0)
+        # a lifted sample has dyn <= limit < 0, so |dyn| >= -limit: with every run's peak below, none is
+        limit = -self.static * (1 - 1e-9)
+        if not np.all(dyn_peak < -limit):
+            self.lifted += np.count_nonzero(cols["dynamic_tyre_load"] <= limit, axis=0)
 
     def _squares(self, c: int) -> np.ndarray:
         """A (c, max(nrun, 2)) buffer whose columns past the runs are zero (see :func:`_sum_of_squares`)."""
@@ -78,7 +87,7 @@ class MetricsSink:
 
     def metrics(self, r: int, prep: Prepared) -> dict:
         """Run r's :func:`testbed.metrics.series_metrics`, its accelerometer noise included."""
-        acc = self.body_acc[:, r].copy()
+        acc = self.body_acc[r]
         if prep.acc_noise:
             acc = acc + prep.acc_noise * np.random.default_rng([prep.seed, 1]).standard_normal(prep.steps)
         n = self.steps
@@ -101,6 +110,20 @@ class MetricsSink:
 def _peak(chunk: np.ndarray) -> np.ndarray:
     """max |x| over the chunk's rows, per run (two reductions, no temporary of the chunk's size)."""
     return np.maximum(chunk.max(axis=0), -chunk.min(axis=0))
+
+
+def _peak_of_squares(chunk: np.ndarray, sq: np.ndarray) -> np.ndarray:
+    """max |x| over the chunk's rows, per run, from ``sq`` holding the chunk's squares (as
+    :func:`_sum_of_squares` leaves it): ``sqrt(max x^2)``, which is ``max |x|`` exactly in binary64
+    (round to nearest) while ``x^2`` is a normal number; outside that range, or with a NaN,
+    :func:`_peak` of the chunk."""
+    m = np.maximum.reduce(sq, axis=0)[: chunk.shape[1]]
+    if np.all((m >= _TINY) & (m <= _HUGE)):
+        return np.sqrt(m)
+    return _peak(chunk)
+
+
+_TINY, _HUGE = 2.0**-1000, 2.0**1000  # x^2 in [_TINY, _HUGE]: normal, far from under- and overflow
 
 
 def _sum_of_squares(chunk: np.ndarray, sq: np.ndarray) -> np.ndarray:
