@@ -91,20 +91,27 @@ def wk_weighted_rms(acc: np.ndarray, dt: float) -> float:
     """Wk-weighted RMS (m/s^2) of an acceleration record sampled every ``dt`` s.
 
     Weighting in the frequency domain (the record taken as one period), which is
-    exact at every FFT bin; ISO 2631-1 allows frequency-domain weighting.
+    exact at every FFT bin; ISO 2631-1 allows frequency-domain weighting. The RMS of the
+    weighted record is read off its spectrum (Parseval): with ``X = rfft(acc)`` of n samples,
+    ``sqrt(sum_k m_k |Wk(f_k)|^2 |X_k|^2) / n``, ``m_k`` the bin's count in the full spectrum
+    (1 for 0 Hz and, n even, the Nyquist bin; 2 otherwise). That is the RMS of the inverse
+    transform of the weighted spectrum, without computing it (equal to rounding, a few 1e-16).
     """
     acc = np.asarray(acc, dtype=float)
     spec = np.fft.rfft(acc)
-    weighted = np.fft.irfft(spec * _wk_gain_bins(acc.size, float(dt)), n=acc.size)
-    return rms(weighted)
+    power = spec.real**2
+    power += spec.imag**2
+    return float(np.sqrt(np.sum(_wk_power_bins(acc.size, float(dt)) * power))) / acc.size
 
 
 @functools.lru_cache(maxsize=16)
-def _wk_gain_bins(n: int, dt: float) -> np.ndarray:
-    """|Wk| at the rfft bins of n samples every dt s (read-only: shared by every record of that length)."""
-    gain = wk_gain(np.fft.rfftfreq(n, dt))
-    gain.flags.writeable = False
-    return gain
+def _wk_power_bins(n: int, dt: float) -> np.ndarray:
+    """``m_k |Wk(f_k)|^2`` at the rfft bins of n samples every dt s (see :func:`wk_weighted_rms`;
+    read-only: shared by every record of that length)."""
+    power = wk_gain(np.fft.rfftfreq(n, dt)) ** 2
+    power[1 : (n + 1) // 2] *= 2.0  # bins 1 .. ceil(n/2) - 1 stand for themselves and their conjugates
+    power.flags.writeable = False
+    return power
 
 
 def limit_ratios(peaks: Mapping[str, float], vehicle: Vehicle) -> dict[str, float]:
