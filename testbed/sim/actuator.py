@@ -83,13 +83,17 @@ def _nonneg(field: str, value, unit: str) -> None:
         raise InputError(f"{field} must be a non-negative finite number in {unit}, got {value!r}", field)
 
 
-def _evaluate(profile: Profile, t: np.ndarray, field: str) -> np.ndarray:
-    """Values of a constant / (times, values) table / callable profile on the grid ``t``."""
+def _evaluate(profile: Profile, steps: int, dt: float, field: str) -> float | np.ndarray:
+    """A constant profile's value (a float), or a (times, values) table's / callable's values on the
+    grid ``t_k = k dt``, k < steps."""
     if isinstance(profile, bool):
         raise InputError(f"{field} must be a number, a (times, values) table or a callable", field)
     if isinstance(profile, (int, float)):
-        out = np.full(t.shape, float(profile))
-    elif isinstance(profile, tuple) and len(profile) == 2:
+        if not math.isfinite(profile):
+            raise InputError(f"{field}: the profile has non-finite values", field)
+        return float(profile)
+    t = _times(steps, dt)
+    if isinstance(profile, tuple) and len(profile) == 2:
         times, values = (np.asarray(a, dtype=float) for a in profile)
         if times.ndim != 1 or times.shape != values.shape or times.size < 1 or np.any(np.diff(times) <= 0):
             raise InputError(
@@ -109,12 +113,18 @@ def _evaluate(profile: Profile, t: np.ndarray, field: str) -> np.ndarray:
     return out
 
 
+def _times(steps: int, dt: float) -> np.ndarray:
+    """The step grid ``t_k = k dt``, k < steps."""
+    return np.arange(steps) * dt
+
+
 @dataclasses.dataclass(frozen=True)
 class ActuatorChain:
     """The chain of one scenario, evaluated on the physics step grid.
 
     ``source[k]`` is the controller sample whose command reaches the actuator at step k
-    (-1: none yet, command 0); ``gain[k] = lambda(t_k)``; ``delay[k] = d(t_k)``; ``dynamics`` the
+    (-1: none yet, command 0); ``gain[k] = lambda(t_k)``; ``delay[k] = d(t_k)`` (each (steps,);
+    a constant gain or delay is a read-only broadcast of its value); ``dynamics`` the
     actuator's own (None: ideal). A run steps the chain through :meth:`start`.
     """
 
@@ -184,41 +194,67 @@ def build_chain(spec: ActuatorSpec, dt: float, steps: int, sample_every: int, um
             a time-varying delay without both bounds, a negative fault gain, umax <= 0, or bad
             dynamics (:meth:`testbed.sim.actuator_dynamics.Dynamics.of`).
     """
-    t = np.arange(steps) * dt
-    d = _evaluate(spec.delay, t, "actuator.delay")
+    d = _evaluate(spec.delay, steps, dt, "actuator.delay")  # a float for a constant delay
     if np.any(d < 0):
-        raise InputError(f"actuator.delay must be >= 0 s; min is {d.min():.3g} s", "actuator.delay")
+        raise InputError(f"actuator.delay must be >= 0 s; min is {np.min(d):.3g} s", "actuator.delay")
     if not isinstance(spec.delay, (int, float)):
-        for field, value in (("actuator.delay_bound", spec.delay_bound), ("actuator.delay_rate", spec.delay_rate)):
-            if value is None:
-                raise InputError(f"a time-varying delay needs {field} (the paper's d and mu)", field)
-            _nonneg(field, value, "s" if field.endswith("bound") else "-")
-        if d.max() > spec.delay_bound * (1 + 1e-9) + 1e-15:
-            raise InputError(
-                f"actuator.delay reaches {d.max():.6g} s, above delay_bound = {spec.delay_bound:.6g} s",
-                "actuator.delay",
-            )
-        rate = np.max(np.abs(np.diff(d))) / dt if d.size > 1 else 0.0
-        if rate > spec.delay_rate * (1 + 1e-6) + 1e-12:
-            raise InputError(
-                f"actuator.delay changes at up to {rate:.4g} s/s, above delay_rate = {spec.delay_rate:.4g}",
-                "actuator.delay",
-            )
-    lam = _evaluate(spec.fault, t, "actuator.fault")
+        _check_varying_delay(spec, d, dt)
+    lam = _evaluate(spec.fault, steps, dt, "actuator.fault")
     if spec.fault_onset is not None:
         _nonneg("actuator.fault_onset", spec.fault_onset, "s")
-        lam = np.where(t >= spec.fault_onset - 1e-12, lam, 1.0)
+        lam = np.where(_times(steps, dt) >= spec.fault_onset - 1e-12, lam, 1.0)
     if np.any(lam < 0):
         raise InputError("actuator.fault (lambda) must be >= 0", "actuator.fault")
     umax = umax_default if spec.umax is None else spec.umax
     if isinstance(umax, bool) or not isinstance(umax, (int, float)) or not umax > 0:
         raise InputError(f"actuator.umax must be a positive force in N (inf disables), got {umax!r}", "actuator.umax")
-    # The command held from controller sample j covers [j Tc, (j+1) Tc); the one in force
-    # at t - d(t) is j = floor((t - d) / Tc). The small slack absorbs rounding when d is a
-    # whole number of physics steps (k - d/dt must land on an integer, not just below it).
-    src = np.floor((np.arange(steps) - d / dt) / sample_every + 1e-9).astype(np.int64)
-    src[src < 0] = -1
+    src = _sources(d / dt, steps, sample_every)
     dyn = Dynamics.of(
         dt, spec.lag_time_constant, spec.natural_frequency_hz, spec.damping_ratio, spec.rate_limit, spec.dead_zone
     )
-    return ActuatorChain(source=src, gain=lam, delay=d, umax=float(umax), dynamics=dyn)
+    return ActuatorChain(
+        source=src, gain=_on_grid(lam, steps), delay=_on_grid(d, steps), umax=float(umax), dynamics=dyn
+    )
+
+
+def _check_varying_delay(spec: ActuatorSpec, d: np.ndarray, dt: float) -> None:
+    """InputError unless a time-varying delay states both bounds and its profile ``d`` keeps them."""
+    for field, value in (("actuator.delay_bound", spec.delay_bound), ("actuator.delay_rate", spec.delay_rate)):
+        if value is None:
+            raise InputError(f"a time-varying delay needs {field} (the paper's d and mu)", field)
+        _nonneg(field, value, "s" if field.endswith("bound") else "-")
+    if d.max() > spec.delay_bound * (1 + 1e-9) + 1e-15:
+        raise InputError(
+            f"actuator.delay reaches {d.max():.6g} s, above delay_bound = {spec.delay_bound:.6g} s",
+            "actuator.delay",
+        )
+    rate = np.max(np.abs(np.diff(d))) / dt if d.size > 1 else 0.0
+    if rate > spec.delay_rate * (1 + 1e-6) + 1e-12:
+        raise InputError(
+            f"actuator.delay changes at up to {rate:.4g} s/s, above delay_rate = {spec.delay_rate:.4g}",
+            "actuator.delay",
+        )
+
+
+def _sources(lag: float | np.ndarray, steps: int, sample_every: int) -> np.ndarray:
+    """``source[k]``: the controller sample whose command is in force at step k, -1 before the first,
+    for a delay of ``lag`` steps (a float or one per step).
+
+    The command held from controller sample j covers [j Tc, (j+1) Tc); the one in force at
+    t - d(t) is j = floor((t - d) / Tc). The small slack absorbs rounding when d is a whole
+    number of physics steps (k - d/dt must land on an integer, not just below it). Computed in
+    place: ``floor((k - lag) / sample_every + 1e-9)``, the division skipped when it is by 1 (exact).
+    """
+    x = np.arange(steps, dtype=float)
+    x -= lag
+    if sample_every != 1:
+        x /= sample_every
+    x += 1e-9
+    src = np.floor(x, out=x).astype(np.int64)
+    return np.maximum(src, -1, out=src)
+
+
+def _on_grid(value: float | np.ndarray, steps: int) -> np.ndarray:
+    """``value`` on the step grid: a constant as a read-only broadcast of it (no memory per step),
+    else the array itself."""
+    return np.broadcast_to(np.float64(value), (steps,)) if np.ndim(value) == 0 else value
