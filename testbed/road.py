@@ -73,20 +73,27 @@ class RoadProfile:
         velocity over each step ``[t_k, t_k+1)``: the zero-order-hold input that makes
         the integral of xg' over every step exact.
         """
+        steps = self.reach(speed, dt, duration, start)
+        t = np.arange(steps + 1) * dt
+        xg = self.height(start + speed * t)
+        return t, xg, np.diff(xg) / dt
+
+    def reach(self, speed: float, dt: float, duration: float, start: float = 0.0) -> int:
+        """Steps ``N = round(duration/dt)`` of :meth:`at_speed`, checked: InputError (``road.length``) if the
+        road ends before the wheel's last position ``start + speed N dt``, (the field) for a speed, dt or
+        duration that is not a positive number."""
         _positive("speed", speed, "m/s")
         _positive("dt", dt, "s")
         _positive("duration", duration, "s")
         steps = int(round(duration / dt))
-        t = np.arange(steps + 1) * dt
-        s_end = start + speed * t[-1]
+        s_end = start + speed * (steps * dt)
         if s_end > self.s[-1] + 1e-9:
             raise InputError(
                 f"road of length {self.length:.2f} m is too short for {duration} s at "
                 f"{speed:.3f} m/s from s = {start} m (needs {s_end:.2f} m)",
                 "road.length",
             )
-        xg = self.height(start + speed * t)
-        return t, xg, np.diff(xg) / dt
+        return steps
 
 
 class Road(Protocol):

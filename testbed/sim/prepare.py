@@ -11,6 +11,7 @@ recorded columns into the :mod:`testbed.metrics` time series the same way for bo
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 
@@ -37,7 +38,8 @@ _PLANT_MATRICES = ("A", "B1", "B2", "C1", "D1", "C2", "D2", "Cy")
 class Prepared:
     """One run, checked and evaluated on the step grid ``t_k = k dt`` (SI).
 
-    ``road_h``, ``distance`` and ``t`` have ``steps + 1`` values (k = 0..steps): ``road_h`` is
+    ``road_h``, ``distance`` and ``t`` have ``steps + 1`` values (k = 0..steps; ``t`` and
+    ``distance`` are read-only, shared by the runs on the same grid at the same speed): ``road_h`` is
     the height under the wheel that the plant is driven with (the linear twin: the profile, or
     the rigid-wheel envelope with a tyre radius; the physics plant: the heightfield's own
     surface of ``hfield``). ``sensor`` (m, n) maps the plant's deviation state to what the
@@ -204,16 +206,34 @@ def _effects(faults, disturbance, vehicle, opts, plant, dva, speed, duration, t)
 def _road_under_wheel(road: RoadProfile, opts: PhysicsOptions, plant: str, speed, dt, steps, start):
     """(t, distance, road height under the wheel, hfield or None) at t_k, k = 0..steps: the
     physics plant's from its hfield's own surface, the twin's from the profile (or the envelope
-    of a wheel of ``opts.wheel_radius``)."""
-    t, xg, _ = road.at_speed(speed, dt, steps * dt, start)  # refuses a road too short
-    distance = start + speed * t
+    of a wheel of ``opts.wheel_radius``), as :meth:`testbed.road.RoadProfile.at_speed` samples it."""
+    n = road.reach(speed, dt, steps * dt, start)  # refuses a road too short
+    t = _times(n, dt)
+    distance = _distances(n, dt, speed, start)
     hfield = None
-    if plant == "linear":
-        if opts.wheel_radius:
-            xg = wheel_envelope(road.s, road.h, distance, opts.wheel_radius)
-    else:
+    if plant != "linear":
         hfield, xg = physics_road(road, opts, distance)
+    elif opts.wheel_radius:
+        xg = wheel_envelope(road.s, road.h, distance, opts.wheel_radius)
+    else:
+        xg = road.height(distance)
     return t, distance, xg, hfield
+
+
+@functools.lru_cache(maxsize=8)
+def _times(steps: int, dt: float) -> np.ndarray:
+    """``t_k = k dt``, k = 0..steps, read-only: the runs of a campaign share it."""
+    t = np.arange(steps + 1) * dt
+    t.flags.writeable = False
+    return t
+
+
+@functools.lru_cache(maxsize=8)
+def _distances(steps: int, dt: float, speed: float, start: float) -> np.ndarray:
+    """``start + speed t_k``, k = 0..steps, read-only: shared by the runs at one speed from one start."""
+    distance = start + speed * _times(steps, dt)
+    distance.flags.writeable = False
+    return distance
 
 
 def steps_per_sample(rate_hz: float, dt: float, controller: Controller | None = None) -> int:
