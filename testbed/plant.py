@@ -129,8 +129,34 @@ def quarter_car(
     vehicle: Vehicle, dva: bool = True, measured: str = "deflections", bearing: str = "paper"
 ) -> LinearPlant:
     """Build the paper's plant for ``vehicle`` (DVA-EV, or IWM-EV with ``dva=False``)."""
-    _check_choices(measured, bearing)
     v = vehicle
+    m, i, f_tyre = _matrices(v, dva, measured, bearing)
+    y_names = tuple(s for s in MEASURED_CHOICES[measured] if s in i)
+    return LinearPlant(
+        **m,
+        z2_limits=np.array([v.limits.zmax, v.static_tyre_load(dva), v.limits.Fmax]),
+        umax=v.limits.umax,
+        states=tuple(i),
+        z2_names=("susp_defl", "dynamic_tyre_load", "bearing_force"),
+        y_names=y_names,
+        signals=_signals(i, m["C1"], m["D1"], m["C2"], m["D2"], f_tyre),
+        description=f"{v.name} quarter car, {'DVA-EV' if dva else 'IWM-EV'}, measured={measured}, bearing={bearing}",
+        options={"dva": dva, "measured": measured, "bearing": bearing},
+        vehicle=v,
+    )
+
+
+def plant_matrices(
+    vehicle: Vehicle, dva: bool = True, measured: str = "deflections", bearing: str = "paper"
+) -> dict[str, np.ndarray]:
+    """``{"A", "B1", "B2", "C1", "D1", "C2", "D2", "Cy"}`` of :func:`quarter_car` (same arguments, same
+    arrays), without the rest of the plant: what a check that a plant was built for a car compares."""
+    return _matrices(vehicle, dva, measured, bearing)[0]
+
+
+def _matrices(v: Vehicle, dva: bool, measured: str, bearing: str):
+    """(the matrices by name, state index by name, tyre force row) of the plant."""
+    _check_choices(measured, bearing)
     states = STATES_DVA if dva else STATES_IWM
     i = {s: k for k, s in enumerate(states)}
     rows = _force_rows(v, dva, i)
@@ -140,26 +166,8 @@ def quarter_car(
     f_bearing = -rows.susp - rows.mount  # ks(xs-xu)+cs(xs'-xu')+kd(xd-xu)+cd(xd'-xu'), plus or minus u
     C2 = np.vstack([np.eye(len(states))[i["susp_defl"]], -rows.tyre, f_bearing]) + 0.0  # + 0.0: no "-0" in JSON
     D2 = np.array([[0.0], [0.0], [BEARING_CHOICES[bearing]]])
-    y_names = tuple(s for s in MEASURED_CHOICES[measured] if s in i)
-    return LinearPlant(
-        A=A,
-        B1=B1,
-        B2=B2,
-        C1=C1,
-        D1=D1,
-        C2=C2,
-        D2=D2,
-        Cy=np.eye(len(states))[[i[s] for s in y_names]],
-        z2_limits=np.array([v.limits.zmax, v.static_tyre_load(dva), v.limits.Fmax]),
-        umax=v.limits.umax,
-        states=states,
-        z2_names=("susp_defl", "dynamic_tyre_load", "bearing_force"),
-        y_names=y_names,
-        signals=_signals(i, C1, D1, C2, D2, rows.tyre),
-        description=f"{v.name} quarter car, {'DVA-EV' if dva else 'IWM-EV'}, measured={measured}, bearing={bearing}",
-        options={"dva": dva, "measured": measured, "bearing": bearing},
-        vehicle=v,
-    )
+    Cy = np.eye(len(states))[[i[s] for s in MEASURED_CHOICES[measured] if s in i]]
+    return {"A": A, "B1": B1, "B2": B2, "C1": C1, "D1": D1, "C2": C2, "D2": D2, "Cy": Cy}, i, rows.tyre
 
 
 STATES_DVA = ("susp_defl", "body_vel", "motor_defl", "motor_vel", "tyre_defl", "wheel_vel")

@@ -22,7 +22,7 @@ from controllers.law import Controller, passive
 from mjcf.builder import HField
 from testbed.errors import InputError
 from testbed.motor_disturbance import MotorDisturbance
-from testbed.plant import LinearPlant, quarter_car
+from testbed.plant import LinearPlant, plant_matrices, quarter_car
 from testbed.road import RoadProfile
 from testbed.sim.actuator import ActuatorChain, ActuatorSpec, build_chain
 from testbed.sim.component_faults import ComponentFaults
@@ -31,7 +31,6 @@ from testbed.sim.sensors import SensorFault, SensorModel, build_sensors
 from testbed.vehicle import Vehicle
 
 PLANTS = ("physics", "linear")
-_PLANT_MATRICES = ("A", "B1", "B2", "C1", "D1", "C2", "D2", "Cy")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -300,9 +299,9 @@ def _checked_plant(lin: LinearPlant, vehicle: Vehicle) -> LinearPlant:
             "linear_plant must be a LinearPlant built by testbed.plant.quarter_car(vehicle, dva=, measured=, bearing=)",
             "linear_plant",
         )
-    ref = quarter_car(vehicle, **opts)
-    for key in _PLANT_MATRICES:
-        if not np.array_equal(getattr(lin, key), getattr(ref, key)):
+    for key, want in plant_matrices(vehicle, **opts).items():
+        have = np.asarray(getattr(lin, key))
+        if have.shape != want.shape or not bool((have == want).all()):  # np.array_equal, without its overhead
             raise InputError(
                 f"linear_plant was not built for this vehicle ({vehicle.name}): its {key} differs from "
                 f"quarter_car(vehicle, {', '.join(f'{k}={v!r}' for k, v in opts.items())})",
