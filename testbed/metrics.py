@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+import scipy.fft
 import scipy.signal
 
 from testbed.vehicle import Vehicle
@@ -98,7 +99,7 @@ def wk_weighted_rms(acc: np.ndarray, dt: float) -> float:
     transform of the weighted spectrum, without computing it (equal to rounding, a few 1e-16).
     """
     acc = np.asarray(acc, dtype=float)
-    spec = np.fft.rfft(acc)
+    spec = scipy.fft.rfft(acc)  # the pocketfft numpy has (same numbers), about 10 % faster per call
     power = spec.real**2
     power += spec.imag**2
     return float(np.sqrt(np.sum(_wk_power_bins(acc.size, float(dt)) * power))) / acc.size
@@ -108,7 +109,7 @@ def wk_weighted_rms(acc: np.ndarray, dt: float) -> float:
 def _wk_power_bins(n: int, dt: float) -> np.ndarray:
     """``m_k |Wk(f_k)|^2`` at the rfft bins of n samples every dt s (see :func:`wk_weighted_rms`;
     read-only: shared by every record of that length)."""
-    power = wk_gain(np.fft.rfftfreq(n, dt)) ** 2
+    power = wk_gain(scipy.fft.rfftfreq(n, dt)) ** 2
     power[1 : (n + 1) // 2] *= 2.0  # bins 1 .. ceil(n/2) - 1 stand for themselves and their conjugates
     power.flags.writeable = False
     return power
