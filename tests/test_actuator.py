@@ -52,6 +52,18 @@ def test_fault_profile_table_is_linear_between_points():
     assert np.allclose(chain.gain, 1 - np.arange(11) / 10)
 
 
+@pytest.mark.parametrize("sample_every", [1, 3])
+@pytest.mark.parametrize("delay", [0.0, 2e-3, 2.5e-3, ((0.0, 0.02), (0.0, 4e-3))])
+def test_source_is_the_sample_in_force_at_t_minus_d(delay, sample_every):
+    spec = ActuatorSpec(delay=delay, fault=0.7, delay_bound=5e-3, delay_rate=1.0)
+    chain = build_chain(spec, DT, 30, sample_every, 2000.0)
+    d = np.interp(np.arange(30) * DT, *delay) if isinstance(delay, tuple) else np.full(30, delay)
+    want = np.floor((np.arange(30) - d / DT) / sample_every + 1e-9)
+    assert np.array_equal(chain.source, np.where(want < 0, -1, want)) and chain.source.dtype == np.int64
+    assert np.array_equal(chain.delay, d) and np.array_equal(chain.gain, np.full(30, 0.7))
+    assert not chain.gain.flags.writeable  # a constant: a broadcast of its value
+
+
 def test_varying_delay_stays_within_its_bound_and_rate():
     spec = ActuatorSpec.varying_delay(5e-3, 0.3)
     chain = build_chain(spec, DT, 5000, 1, 2000.0)

@@ -14,9 +14,10 @@ from testbed.plant import quarter_car
 from testbed.road import Bump, ISORoad
 from testbed.sim import ActuatorSpec, PhysicsOptions, simulate
 from testbed.sim.batch import Run, lockstep_groups, simulate_batch
+from testbed.sim.batch._inputs import ChunkInputs
 from testbed.sim.batch._linear import _Product
 from testbed.sim.batch._physics import PhysicsGroup
-from testbed.sim.batch._sinks import _sum_of_squares
+from testbed.sim.batch._sinks import _peak, _peak_of_squares, _sum_of_squares
 from testbed.sim.prepare import prepare
 
 BUMP = Bump(start=0.5).profile(30.0)
@@ -247,6 +248,51 @@ def test_a_runs_sum_of_squares_is_in_time_order_whatever_the_batch():
     for B in (1, 2, 3, 8, 300):
         got = _sum_of_squares(X[:, :B], np.zeros((256, max(B, 2))))
         assert np.array_equal(got, want[:B]), B
+
+
+def test_a_peak_read_off_the_squares_is_the_exact_peak():
+    rng = np.random.default_rng(4)
+    X = rng.standard_normal((256, 40)) * 10.0 ** rng.integers(-150, 150, (256, 40))
+    X[:, 0] = 0.0  # nothing yet: the fallback
+    X[7, 1] = 1e-160  # a square below the normal range
+    X[3, 2] = -1e160  # and above it
+    with np.errstate(over="ignore"):  # 1e160 squared
+        for chunk in (X, X[:, 3:], X[:, 5:6]):
+            sq = np.zeros((256, max(chunk.shape[1], 2)))
+            _sum_of_squares(chunk, sq)
+            assert np.array_equal(_peak_of_squares(chunk, sq), _peak(chunk))
+        X[9, 7] = np.nan
+        sq = np.zeros((256, 40))
+        _sum_of_squares(X, sq)
+        assert np.array_equal(_peak_of_squares(X, sq), _peak(X), equal_nan=True)
+
+
+@pytest.mark.parametrize("kind", ["constant", "slower rate", "varying"])
+def test_chunk_inputs_are_the_runs_arrays_side_by_side(vehicle, kind):
+    # the constant gain and lag are not staged: the buffers must still hold every run's values
+    runs = mixed_runs(vehicle, n=6)[1:]
+    if kind != "varying":
+        runs = [
+            dataclasses.replace(r, actuator=ActuatorSpec(delay=1e-3 * i, fault=0.5 + 0.1 * i))
+            for i, r in enumerate(runs)
+        ]
+    if kind == "slower rate":
+        runs = [dataclasses.replace(r, controller_rate_hz=250.0) for r in runs]
+    preps = [prepare(r.vehicle, r.road, plant="linear", **r.options()) for r in runs]
+    steps, samples, B = preps[0].steps, preps[0].samples, len(preps)
+    for chunk, j_stride, b_stride in ((256, B, 1), (100, 1, samples + 1)):
+        inputs = ChunkInputs(preps, chunk, j_stride, b_stride)
+        assert (inputs._gain is not None, inputs._lag_col is not None) == (kind != "varying", kind == "constant")
+        for k0 in range(0, steps, chunk):
+            k1 = min(k0 + chunk, steps)
+            inputs.load(k0, k1)
+            for b, p in enumerate(preps):
+                assert np.array_equal(inputs.h[: k1 - k0 + 1, b], p.road_h[k0 : k1 + 1])
+                assert np.array_equal(inputs.dist[: k1 - k0 + 1, b], p.distance[k0 : k1 + 1])
+                assert np.array_equal(inputs.w[: k1 - k0, b], np.diff(p.road_h[k0 : k1 + 1]) / p.dt)
+                assert np.array_equal(inputs.gain[: k1 - k0, b], p.chain.gain[k0:k1])
+                want = (p.chain.source[k0:k1] + 1) * j_stride + b * b_stride
+                assert np.array_equal(inputs.idx[: k1 - k0, b], want)
 
 
 @pytest.mark.parametrize("plant", ["linear", "physics"])

@@ -41,6 +41,15 @@ def test_wk_weighted_rms_of_a_sine_is_gain_times_rms():
     assert wk_weighted_rms(acc, dt) == pytest.approx(2.0 / np.sqrt(2) * wk_gain(f), rel=1e-6)
 
 
+@pytest.mark.parametrize("n", [1, 2, 7, 1000, 1001])
+def test_wk_weighted_rms_is_the_rms_of_the_weighted_record(n):
+    # read off the spectrum (Parseval): the RMS of the record weighted bin by bin and transformed back
+    acc = np.random.default_rng(n).standard_normal(n) + np.sin(np.arange(n) * 0.3)
+    dt = 1e-3
+    weighted = np.fft.irfft(np.fft.rfft(acc) * wk_gain(np.fft.rfftfreq(n, dt)), n=n)
+    assert wk_weighted_rms(acc, dt) == pytest.approx(np.sqrt(np.mean(weighted**2)), rel=1e-14, abs=1e-300)
+
+
 def test_limit_ratios(vehicle):
     peaks = {
         "susp_defl": 0.025,

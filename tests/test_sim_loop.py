@@ -10,6 +10,7 @@ from testbed.linsim import simulate as lsim
 from testbed.plant import quarter_car
 from testbed.road import Bump, ISORoad
 from testbed.sim import ActuatorSpec, PhysicsOptions, simulate
+from testbed.sim.prepare import prepare
 
 SPEED = 25 / 3.6
 COLUMNS = {
@@ -209,6 +210,15 @@ def test_controller_for_other_states_or_sensors_is_refused(vehicle, bump):
     with pytest.raises(TestbedError) as e:
         simulate(vehicle, bump, speed=SPEED, duration=0.1, controller=c, sensor_noise={"body_vel": 0.1})
     assert e.value.field == "sensor_noise"
+
+
+def test_the_twin_is_driven_by_the_road_at_speed_on_shared_read_only_grids(vehicle, bump):
+    a, b = (prepare(vehicle, bump, speed=SPEED, duration=0.5, plant="linear", start=0.2, seed=s) for s in (0, 1))
+    t, xg, _ = bump.at_speed(SPEED, a.dt, 0.5, start=0.2)
+    assert np.array_equal(a.t, t) and np.array_equal(a.road_h, xg)
+    assert np.array_equal(a.distance, 0.2 + SPEED * t)
+    assert a.t is b.t and a.distance is b.distance  # one grid for the runs at one speed
+    assert not (a.t.flags.writeable or a.distance.flags.writeable)
 
 
 def test_iso_road_runs_on_both_plants_with_identical_road_samples(vehicle):
