@@ -75,7 +75,7 @@ class ChunkInputs:
 
 
 def _constant_gains(preps: list[Prepared]) -> np.ndarray | None:
-    """Each run's fault gain when every run's is the same at every step, else None."""
+    """Each run's fault gain (B,) when every run's gain is one value at all its steps, else None."""
     gains = [p.chain.gain for p in preps]
     if all(np.all(g == g[0]) for g in gains):
         return np.array([g[0] for g in gains])
@@ -83,7 +83,7 @@ def _constant_gains(preps: list[Prepared]) -> np.ndarray | None:
 
 
 def _command_lags(preps: list[Prepared]) -> np.ndarray | None:
-    """Each run's L when its command source is ``max(k - L, -1)`` at every step k, for every run; else None."""
+    """Each run's L (B,) when every run's command source is ``max(k - L, -1)`` at every step k, else None."""
     lags = []
     k = np.arange(preps[0].steps)
     for p in preps:
