@@ -77,7 +77,8 @@ class ChunkInputs:
 def _constant_gains(preps: list[Prepared]) -> np.ndarray | None:
     """Each run's fault gain (B,) when every run's gain is one value at all its steps, else None."""
     gains = [p.chain.gain for p in preps]
-    if all(np.all(g == g[0]) for g in gains):
+    # a zero stride (build_chain's broadcast of a constant) is one value without looking
+    if all(g.strides == (0,) or g.min() == g.max() for g in gains):
         return np.array([g[0] for g in gains])
     return None
 
