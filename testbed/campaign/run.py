@@ -46,7 +46,7 @@ from testbed.sweep import LIMITS
 #: work per chunk aimed at by the default chunk size, s; and the largest default chunk, draws
 CHUNK_TARGET_S, CHUNK_MAX = 2.0, 256
 #: CPU cost per simulated step and run in a lockstep chunk, s, for chunking (measured by
-#: benchmarks/bench_batch.py: 0.26 us linear and 6.7 us physics in batches of 256, more in narrower
+#: benchmarks/bench_batch.py: 0.18 us linear and 6.6 us physics in batches of 256, more in narrower
 #: ones; docs/batch.md). Too high a figure makes chunks small, which costs twice: narrow lockstep
 #: batches and a scheduler round trip per few draws.
 STEP_COST_S = {"linear": 1e-6, "physics": 8e-6}
