@@ -60,9 +60,9 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from controllers import analysis
+from controllers.blas import one_blas_thread
 from controllers.certificate_checks import (
     ANY_VARIATION,
     EXACT,
@@ -103,7 +103,7 @@ def time_varying_gamma(
     the safe side, inf if none up to 1e6): a claim a design can make for any delay variation."""
     lo, hi = check_interval(lambda_range)
     lams = np.linspace(lo, hi, n_grid) if hi > lo else np.array([lo])
-    with threadpool_limits(1):
+    with one_blas_thread():
         family = analysis.loop_family(plant, controller)
         loops = [family.at(lam) for lam in lams]
 
@@ -145,7 +145,7 @@ def verify(
     """
     # The matrices are 12 x 12 to 42 x 42: a second BLAS thread only adds contention (measured
     # on 2 cores: 0.71 s against 1.04 s for thm1; threads over the fault levels were slower too).
-    with threadpool_limits(1):
+    with one_blas_thread():
         done = _reporter(progress)
         return _verify(controller, plant, lambda_range, delay, rate_hz, n_grid, rho, gamma, controller_delay, done)
 

@@ -42,9 +42,9 @@ import dataclasses
 import math
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from controllers.analysis import sampled_loops
+from controllers.blas import one_blas_thread
 from controllers.delay_margin import margin_bracket
 from controllers.discrete import continuous_equivalent, resolve_rate
 from controllers.law import Controller
@@ -119,7 +119,7 @@ def run_envelope(
         return None
     if cond.actuator is not None:
         plant, controller = with_actuator(plant, controller, cond.actuator)
-    with threadpool_limits(1):  # tiny matrices: BLAS threads only contend (see controllers.certificate)
+    with one_blas_thread():  # tiny matrices: BLAS threads only contend (see controllers.certificate)
         env = _envelope(controller, plant, cond, design_certificate_passed)
     states = 0 if cond.actuator is None else cond.actuator[0].shape[0]
     return dataclasses.replace(env, actuator_states=states, unmodelled=tuple(cond.unmodelled))

@@ -41,7 +41,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from controllers import _reduce, analysis
 from controllers._scaling import scale
@@ -49,6 +48,7 @@ from controllers._tune_opt import Limits, Spec, assess, optimise
 from controllers._tune_problem import Problem
 from controllers._tune_start import start as start_controller
 from controllers._tune_start import working_levels
+from controllers.blas import one_blas_thread
 from controllers.certificate import ANY_VARIATION, MIN_GRID, time_varying_gamma, verify
 from controllers.certificate_record import Certificate
 from controllers.law import Controller
@@ -116,7 +116,7 @@ def tune(
     opts |= _more_options(max_steps, rtol, abscissa if controller_abscissa is None else controller_abscissa)
     opts["delay_coverage"] = _check_coverage(coverage)
     _check_initial(plant, initial, order)
-    with threadpool_limits(1):
+    with one_blas_thread():
         spec, fam = _spec(plant, initial, opts, default_tv=tv_delay is None)
         w = analysis.frequency_grid(*[fam.at(lam) for lam in spec.lams])
         levels = working_levels(spec.lams.size, n_levels)

@@ -29,7 +29,7 @@ from controllers.envelope import Envelope, run_envelope
 from controllers.law import Controller
 from testbed.build import check_controller, controller_rate_hz, plant_of, road_of, run_conditions, sim_run, vehicle_of
 from testbed.errors import SimulationDiverged, TestbedError
-from testbed.metrics import SIGNALS, series_metrics
+from testbed.metrics import SIGNALS
 from testbed.plant import LinearPlant
 from testbed.road import RoadProfile
 from testbed.run_record import faulted_car_envelopes
@@ -168,7 +168,7 @@ def plant_metrics(runs: list[PreparedRun], plant: str) -> list[dict | TestbedErr
     # running metrics agree to 1e-12 but depend on the batch in the last bits, and the table must
     # not depend on the chunk size or the number of workers
     results = simulate_batch(batch, plant=plant, threads=1, keep_series=True)
-    return [series_metrics(r.series, run.vehicle) if r.ok else r.error for r, run in zip(results, runs)]
+    return [r.metrics if r.ok else r.error for r in results]  # series_metrics of each run's kept series
 
 
 def table_row(base: BaseRun, run: PreparedRun, plant: str, outcome: dict | TestbedError) -> dict[str, Any]:

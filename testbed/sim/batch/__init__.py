@@ -39,8 +39,8 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
+from controllers.blas import one_blas_thread
 from controllers.discrete import resolve_rate
 from controllers.law import Controller, passive
 from testbed.errors import InputError, TestbedError
@@ -137,7 +137,7 @@ def simulate_batch(
     groups = lockstep_groups(runs, plant)
     cache: dict[tuple[int, float], tuple] = {}
     # BLAS threads only cost here (tiny matrices; MuJoCo's pool does the parallel work): one per call
-    with threadpool_limits(1):
+    with one_blas_thread():
         for members in groups:
             for lo in range(0, len(members), batch_size):
                 exact: dict[tuple, list[tuple[int, Prepared]]] = {}

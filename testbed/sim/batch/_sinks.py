@@ -31,13 +31,13 @@ class SeriesSink:
 
     def add(self, k0: int, k1: int, cols: Mapping[str, np.ndarray]) -> None:
         for name, chunk in cols.items():
-            if name not in self.cols:
-                self.cols[name] = np.empty((self.steps, self.nrun))
-            self.cols[name][k0:k1] = chunk
+            if name not in self.cols:  # run-major: a run's column is read contiguous
+                self.cols[name] = np.empty((self.nrun, self.steps))
+            self.cols[name][:, k0:k1] = chunk.T
 
     def columns(self, r: int) -> dict[str, np.ndarray]:
         """Run r's plant columns and ``u_cmd``, ``u_applied`` (1-D copies)."""
-        return {name: col[:, r].copy() for name, col in self.cols.items()}
+        return {name: col[r].copy() for name, col in self.cols.items()}
 
 
 class MetricsSink:
