@@ -164,11 +164,13 @@ def plant_metrics(runs: list[PreparedRun], plant: str) -> list[dict | TestbedErr
     (:func:`testbed.sim.simulate_batch`: the same results as one run at a time, bit for bit on the
     physics model and to 1e-14 on the linear twin), on one thread: the workers are the parallelism."""
     batch = [sim_run(r.scenario, r.vehicle, r.plant, r.controller, r.profile) for r in runs]
-    # the series are kept (one chunk's worth) and reduced by series_metrics itself: the batch's
-    # running metrics agree to 1e-12 but depend on the batch in the last bits, and the table must
-    # not depend on the chunk size or the number of workers
-    results = simulate_batch(batch, plant=plant, threads=1, keep_series=True)
-    return [r.metrics if r.ok else r.error for r in results]  # series_metrics of each run's kept series
+    # Both ways a batch computes metrics give a run the same numbers in any batch (the table does
+    # not depend on the chunk size or the workers). On the physics model the series are kept and
+    # reduced by series_metrics itself, so a worst run's replay by `testbed run` is exact; the
+    # twin's running sums (in time order, not pairwise) agree with it to 1e-15, as its replays
+    # must to LINEAR_REPLAY_RTOL, and cost a third of keeping twelve columns per run.
+    results = simulate_batch(batch, plant=plant, threads=1, keep_series=plant == "physics")
+    return [r.metrics if r.ok else r.error for r in results]
 
 
 def table_row(base: BaseRun, run: PreparedRun, plant: str, outcome: dict | TestbedError) -> dict[str, Any]:

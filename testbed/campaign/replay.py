@@ -111,8 +111,10 @@ def _replay(path: Path, log) -> dict | None:
 
 #: how close a replay on the linear twin must come to its campaign row: the campaign steps its
 #: draws in lockstep (testbed.sim.simulate_batch), which sums the twin's exact ZOH update in
-#: another order than the one-run twin of `testbed run` (measured: 1e-15 relative); the physics
-#: model is the same bit for bit, so its replays must be exact.
+#: another order than the one-run twin of `testbed run` (measured: 1e-15 relative), and sums its
+#: RMS in time order where series_metrics sums pairwise (1.2e-15 on 67 draws of 20 s); the physics
+#: model is the same bit for bit and its rows are series_metrics of the series, so its replays
+#: must be exact.
 LINEAR_REPLAY_RTOL = 1e-9
 
 
