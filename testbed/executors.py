@@ -26,6 +26,7 @@ elsewhere (up to ``distributed.scheduler.allowed-failures`` times, then :class:`
 from __future__ import annotations
 
 import contextlib
+import importlib
 import logging
 import signal
 from collections.abc import Callable, Iterable, Iterator
@@ -39,6 +40,10 @@ CONNECT_TIMEOUT_S = 5.0
 #: how long to wait for a scheduler's first worker, s.
 WORKER_WAIT_S = 60.0
 SCHEDULER_RULE = "'local' (a Dask LocalCluster on this machine) or a scheduler address such as tcp://HOST:8786"
+#: what every Dask worker imports when the pool opens: the modules of the task functions (about 1.5 s
+#: of CPU per worker, which the first task would otherwise spend; the local pool's workers are forks
+#: of this process and have them). A worker that cannot is a clear error before any task runs.
+PRELOAD = ("testbed.campaign.evaluate", "testbed.sweep")
 
 
 def open_executor(scheduler: str | None = None, workers: int | None = None, restarts: int = 0, log=None):
@@ -108,7 +113,19 @@ class DaskPool:
             self.__exit__(None, None, None)
             raise
         self.workers = self._wait_for_workers()
+        self._preload()
         return self
+
+    def _preload(self) -> None:
+        try:
+            self._client.run(_import_modules, PRELOAD)
+        except Exception as exc:  # noqa: BLE001 (whatever a worker raised: it cannot run the tasks)
+            self.__exit__(None, None, None)
+            raise InputError(
+                f"the Dask workers at {self.scheduler} cannot import the testbed ({type(exc).__name__}: {exc}); "
+                "install this project, the same version, on every worker",
+                "scheduler",
+            ) from None
 
     def _wait_for_workers(self) -> int:
         try:
@@ -176,6 +193,12 @@ class DaskPool:
         with contextlib.suppress(Exception):
             if cluster is not None:
                 cluster.close(timeout=10)
+
+
+def _import_modules(names: tuple[str, ...]) -> None:
+    """In a worker: import ``names`` (:data:`PRELOAD`)."""
+    for name in names:
+        importlib.import_module(name)
 
 
 def _ignore_ctrl_c() -> None:

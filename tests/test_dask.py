@@ -3,6 +3,8 @@ the local pool, a worker killed mid-run survived, an unreachable scheduler refus
 
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -37,6 +39,40 @@ def _worker_settings() -> tuple:
         os.environ.get("OPENBLAS_NUM_THREADS"),
         dask.config.get("distributed.worker.profile.enabled"),
     )
+
+
+_PROBE = """
+import sys
+from testbed import executors
+
+def loaded(names):
+    import sys
+    return all(name in sys.modules for name in names)
+
+if __name__ == "__main__":
+    with executors.open_executor("local", 2) as pool:
+        print(sorted(pool.client.run(loaded, executors.PRELOAD).values()))
+"""
+
+
+def test_the_workers_import_the_task_modules_when_the_pool_opens(tmp_path):
+    # from a script that imports none of them (Dask's workers re-import the main module, as the
+    # `testbed` command's or a benchmark's), before any task: else the first task spends 1.5 s on them
+    (tmp_path / "probe.py").write_text(_PROBE)
+    env = os.environ | {"PYTHONPATH": os.pathsep.join(sys.path)}
+    out = subprocess.run(
+        [sys.executable, "probe.py"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[True, True]"
+
+
+def test_workers_that_cannot_import_the_testbed_are_refused_before_any_task(monkeypatch):
+    monkeypatch.setattr(executors, "PRELOAD", ("testbed.no_such_module",))
+    with pytest.raises(InputError, match=r"cannot import the testbed .*no_such_module.*on every worker") as e:
+        with executors.open_executor("local", 1):
+            pass
+    assert e.value.field == "scheduler"
 
 
 def test_the_local_clusters_workers_keep_freed_memory_and_do_not_profile(cluster):
