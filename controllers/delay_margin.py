@@ -67,6 +67,11 @@ LOCATE_WIDTH = 0.02
 MAX_CELLS = 20000
 #: cells refined per round (one batched eigenproblem)
 BATCH = 64
+#: up to this many fault levels the phase counts are one eigenproblem per level and phase
+#: (:func:`_direct_counts`); beyond, from the levels at which they can change (:func:`_family_counts`).
+#: Measured on thm1's 18-state loop: 3.2 ms against 30 ms at one level (a campaign's draw), 26.5
+#: against 34 at 11, 37 against 35 at 16
+DIRECT_LEVELS = 10
 #: a margin beyond this (s) is not bracketed further: the lower end then only says ">= TAU_CAP"
 TAU_CAP = 100.0
 #: relative real part below which an eigenvalue of a cell's Hamiltonian counts as imaginary: a
@@ -121,7 +126,7 @@ def margin_bracket(fam: LoopFamily, lams) -> MarginBracket:
         k = int(np.argmin(margins))
         return MarginBracket(float(margins[k]), float(margins[k]), float(lams[k]), True, 0)
     theta = np.linspace(0.0, np.pi, PHASES)
-    counts = _family_counts(fam, lams, theta)
+    counts = _direct_counts(fam, lams, theta) if lams.size <= DIRECT_LEVELS else _family_counts(fam, lams, theta)
     A1s = [fam.at(lam).A1 for lam in lams]
     return _bracket([fam.A0] * lams.size, A1s, lams, theta, counts)
 
@@ -336,6 +341,12 @@ def _bracket(A0s, A1s, lams, theta, counts) -> MarginBracket:
     lower = min(lower, pr.upper)
     at = float(lams[pr.at]) if pr.at >= 0 else np.nan
     return MarginBracket(float(lower), float(pr.upper), at, False, tested)
+
+
+def _direct_counts(fam: LoopFamily, lams: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """:func:`_family_counts` by one batched eigenproblem per level (phases x N x N)."""
+    z = np.exp(1j * theta)[:, None, None]
+    return np.stack([_rhp_count(fam.A0[None] + z * fam.at(lam).A1[None]) for lam in lams])
 
 
 def _family_counts(fam: LoopFamily, lams: np.ndarray, theta: np.ndarray) -> np.ndarray:

@@ -132,6 +132,19 @@ def test_family_counts_are_right_even_if_every_switching_level_is_missed(family,
     assert np.any(np.diff(direct, axis=0))  # the count changes across levels at some phase
 
 
+def test_a_few_levels_counted_directly_give_the_switching_levels_bracket(family, stable_levels, monkeypatch):
+    # a campaign's draw has one or two levels: counted one eigenproblem per level and phase, the
+    # bracket must be the one the switching levels give, and hold the exact margin
+    picks = [stable_levels[[0]], stable_levels[[-1]], stable_levels[[2, 7]], stable_levels[:5]]
+    direct = [delay_margin.margin_bracket(family, lams) for lams in picks]
+    monkeypatch.setattr(delay_margin, "DIRECT_LEVELS", 0)
+    switching = [delay_margin.margin_bracket(family, lams) for lams in picks]
+    assert direct == switching
+    for lams, br in zip(picks, direct):
+        exact = min(analysis.delay_margin_kronecker(family.at(lam)) for lam in lams)
+        assert br.lower <= exact * (1 + 1e-9) and br.upper == pytest.approx(exact, rel=1e-8)
+
+
 def test_switching_levels_put_an_eigenvalue_on_the_axis():
     rng = np.random.default_rng(7)
     n = 6

@@ -185,7 +185,8 @@ class Controllers:
         # (samples, B), stacked as rows then transposed once (several times faster than along the last axis)
         self.lag_i, self.lag_f, self.zero = (np.stack([lag[q] for lag in lags]).T.copy() for q in range(3))
         self.ring = int(self.lag_i.max(initial=0)) + 3  # xk_i is row i % ring while it can be read
-        self.hist = np.zeros((self.ring, len(preps), self.nk))
+        self.hist = np.zeros((self.ring + 1, len(preps), self.nk))  # and row ring stays 0: xk before t = 0
+        self.fractional = np.any(self.lag_f != 0.0, axis=1)  # (samples,): some run interpolates at j
         self.col = np.arange(len(preps))
         self.delayed = np.zeros((len(preps), self.nk))
         self.add = np.zeros((len(preps), self.nk + 1))
@@ -209,9 +210,13 @@ class Controllers:
 
     def _delayed(self, j: int, out: np.ndarray) -> None:
         """xk(t_j - d(t_j)) of every run (B, nk), as the one-run controller interpolates it."""
-        i, f = j - self.lag_i[j], self.lag_f[j][:, None]
-        newer = np.where(i[:, None] >= 0, self.hist[i % self.ring, self.col], 0.0)
-        older = np.where(i[:, None] >= 1, self.hist[(i - 1) % self.ring, self.col], 0.0)
+        i, ring = j - self.lag_i[j], self.ring
+        newer = self.hist[np.where(i >= 0, i % ring, ring), self.col]
+        if not self.fractional[j]:
+            out[...] = newer
+            return
+        f = self.lag_f[j][:, None]
+        older = self.hist[np.where(i >= 1, (i - 1) % ring, ring), self.col]
         out[...] = np.where(f == 0.0, newer, (1 - f) * newer + f * older)
 
     def freeze(self, b: int) -> None:
