@@ -350,8 +350,11 @@ class LinearGroup:
         for b in np.flatnonzero(bad.any(axis=(0, 2))):
             r = int(np.argmax(bad[:, b].any(axis=1)))
             self.errors[b] = divergence(X[r, b], k0 + r, self.dt, self.states)
-            self.G.M[b] = 0.0  # frozen at zero: the state stays exactly 0 from here on
+            # frozen at zero: the state stays exactly 0 from here on. Its commands too: a delayed
+            # chain would read the ones issued before, and 0 * inf (an overflowed one) is NaN
+            self.G.M[b] = 0.0
             self.Z[c, b, self.lay.U :] = 0.0
+            self.U[:, b] = 0.0
             self.n_air -= int(self.air[b])
             self.one_sided[b] = self.air[b] = False
             if self.ctrl is not None:
