@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from _controllers import lqg, state_feedback
 
-from testbed.errors import SimulationDiverged
+from testbed.errors import InputError, SimulationDiverged
 from testbed.metrics import series_metrics
 from testbed.plant import quarter_car
 from testbed.road import Bump, ISORoad
@@ -192,3 +192,13 @@ def test_a_state_that_overflows_is_reported_once_at_its_first_step(vehicle, dela
     assert err.time == pytest.approx((max(10, round(delay / DT)) + 1) * DT, rel=1e-12)  # the first force on
     assert_as_alone([good, bad, good])
 
+
+def test_a_run_shorter_than_two_steps_is_refused_on_either_path(vehicle):
+    # a time series of one sample has no sample interval: series_metrics could not read it
+    one = Run(vehicle, BUMP, speed=25 / 3.6, duration=DT)
+    with pytest.raises(InputError) as e:
+        simulate(one.vehicle, one.road, plant="linear", **one.options())
+    assert e.value.field == "duration"
+    for keep in (True, False):
+        res = simulate_batch([one, dataclasses.replace(one, duration=2 * DT)], plant="linear", keep_series=keep)
+        assert res[0].error.field == "duration" and res[1].ok

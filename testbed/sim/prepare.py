@@ -172,13 +172,16 @@ def prepare(
 
 def _step_count(speed, duration, dt: float, controller_rate_hz) -> int:
     """Physics steps of the run; InputError for a speed, duration or rate that is not a positive
-    number, or a duration shorter than one step."""
+    number, or a duration shorter than two steps (a time series of one sample has no sample
+    interval: :func:`testbed.metrics.series_metrics` could not read it)."""
     _positive(speed=(speed, "m/s"), duration=(duration, "s"))
     if controller_rate_hz is not None:
         _positive(controller_rate_hz=(controller_rate_hz, "Hz"))
     steps = int(round(duration / dt))
-    if steps < 1:
-        raise InputError(f"duration {duration} s is shorter than one physics step ({dt} s)", "duration")
+    if steps < 2:
+        raise InputError(
+            f"duration {duration} s is shorter than two physics steps of {dt} s (a run needs two samples)", "duration"
+        )
     return steps
 
 
