@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from _controllers import lqg, state_feedback
 
+from controllers.law import Controller
 from testbed.errors import InputError, SimulationDiverged
 from testbed.metrics import series_metrics
 from testbed.plant import quarter_car
@@ -202,3 +203,24 @@ def test_a_run_shorter_than_two_steps_is_refused_on_either_path(vehicle):
     for keep in (True, False):
         res = simulate_batch([one, dataclasses.replace(one, duration=2 * DT)], plant="linear", keep_series=keep)
         assert res[0].error.field == "duration" and res[1].ok
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
+def test_a_controller_state_that_overflows_under_saturation_is_the_one_run_divergence(vehicle):
+    # an open-loop unstable controller behind a saturated actuator: the plant stays bounded while
+    # xk grows to inf; the one-run twin's plant sees it only through the (clipped, then NaN) command
+    lin = quarter_car(vehicle)
+    rng = np.random.default_rng(1)
+    nk, m = lin.n, lin.Cy.shape[0]
+    wild = Controller(kind="output_feedback", name="wild", states=lin.states, Ak=600.0 * np.eye(nk),
+                      Akd=np.zeros((nk, nk)), Bk=1e3 * rng.standard_normal((nk, m)),
+                      Ck=rng.standard_normal((1, nk)), Cy=lin.Cy, y_names=lin.y_names)  # fmt: skip
+    for delay in (0.0, 5e-3):
+        runs = [
+            Run(vehicle, BUMP, speed=25 / 3.6, duration=1.3, linear_plant=lin, controller=c,
+                actuator=ActuatorSpec(delay=delay))
+            for c in (lqg(lin), wild, lqg(lin))
+        ]  # fmt: skip
+        err = alone(runs[1])
+        assert isinstance(err, SimulationDiverged) and 1.2 < err.time < 1.3
+        assert_as_alone(runs, sizes=[1, 3])

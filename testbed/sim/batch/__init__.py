@@ -261,12 +261,16 @@ def _run_chunk(chunk, plant: str, threads, keep_series: bool, results: list[Batc
     sink = SeriesSink(len(preps), steps) if keep_series else MetricsSink(len(preps), steps)
     if not keep_series:
         sink.bind_static(np.array([p.vehicle.static_tyre_load() for p in preps]))
+    alone: list[int] = []  # runs only the one-run path steps exactly (LinearGroup.alone)
     if plant == "linear":
-        errors = LinearGroup(preps, discrete).run(sink)
+        group = LinearGroup(preps, discrete)
+        errors, alone = group.run(sink), group.alone
     else:
         errors = PhysicsGroup(preps, discrete, threads).run(sink)
     for r, ((i, prep), error) in enumerate(zip(chunk, errors)):
-        if error is not None:
+        if r in alone:
+            _run_alone(i, prep, keep_series, results[i])
+        elif error is not None:
             results[i].error = error
         elif keep_series:
             cols = sink.columns(r)

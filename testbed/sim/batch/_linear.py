@@ -28,7 +28,11 @@ one-run twin's to rounding (its sums are grouped otherwise). Runs whose tyre lea
 road within a step are integrated by the one-run twin's exact split
 (:func:`testbed.sim.linear_twin.split_step`); the rest stay vectorised. A run that diverges is
 reported with the one-run twin's error (its first step beyond the limit) and frozen at zero from the
-end of that chunk; the others go on.
+end of that chunk; the others go on. One exception: a state that goes bad in a step whose vector held
+a non-finite value besides the state (a controller state or command that overflowed while the
+saturated force kept the plant bounded) may be the fused product's own doing, since its zero
+coefficients make ``0 * inf = NaN`` where the one-run twin's plant never reads xk. Such a run is
+listed in :attr:`LinearGroup.alone` for the one-run path to give its result.
 """
 
 from __future__ import annotations
@@ -266,6 +270,7 @@ class LinearGroup:
         self.inputs.need_dist = False  # set by run() when the sink keeps the distance column
         self.out = _Outputs(preps, self.modes, self.one_sided.copy(), lay)
         self.errors: list[SimulationDiverged | None] = [None] * B
+        self.alone: list[int] = []  # runs whose result only the one-run path gives (see _check)
 
     def _rows(self, b: int, mode: int) -> np.ndarray:
         """Run b's fused rows in contact mode ``mode``: ``[x'; xk'; u_cmd'; a; f]`` over ``[w, 1, u, x, xk]``."""
@@ -342,14 +347,18 @@ class LinearGroup:
 
     def _check(self, k0: int, c: int) -> None:
         """Runs whose state after a step of the chunk is non-finite or beyond DIVERGED_M: reported
-        at their first such step (as the one-run twin) and frozen at zero."""
+        at their first such step (as the one-run twin), or listed in :attr:`alone` when that step's
+        vector held a non-finite value (see the module docstring), and frozen at zero."""
         X = self.Z[1 : c + 1, :, self.lay.X : self.lay.X + self.n]  # (c, B, n): the state after each step
         if X.max() <= DIVERGED_M and X.min() >= -DIVERGED_M:  # NaN fails both
             return
         bad = ~(np.abs(X) <= DIVERGED_M)
         for b in np.flatnonzero(bad.any(axis=(0, 2))):
             r = int(np.argmax(bad[:, b].any(axis=1)))
-            self.errors[b] = divergence(X[r, b], k0 + r, self.dt, self.states)
+            if np.isfinite(self.Z[r, b, : self.lay.cin]).all():
+                self.errors[b] = divergence(X[r, b], k0 + r, self.dt, self.states)
+            else:  # an inf beside the state in the step's vector: the product's 0 * inf, not the plant's
+                self.alone.append(int(b))
             # frozen at zero: the state stays exactly 0 from here on. Its commands too: a delayed
             # chain would read the ones issued before, and 0 * inf (an overflowed one) is NaN
             self.G.M[b] = 0.0
