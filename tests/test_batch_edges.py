@@ -224,3 +224,18 @@ def test_a_controller_state_that_overflows_under_saturation_is_the_one_run_diver
         err = alone(runs[1])
         assert isinstance(err, SimulationDiverged) and 1.2 < err.time < 1.3
         assert_as_alone(runs, sizes=[1, 3])
+
+
+def test_an_infinite_force_while_the_wheel_is_in_the_air_is_a_divergence_not_a_crash(vehicle):
+    # lambda = 1e308 on a noisy command overflows the force to inf in the air: no crossing to find
+    # (split_step's root search met NaN and raised ValueError, in the one-run twin and for the batch)
+    soft = vehicle.replace(kt=0.7e5)
+    lsoft = quarter_car(soft)
+    lifter = Run(soft, BUMP, speed=60 / 3.6, duration=0.2, linear_plant=lsoft, controller=state_feedback(lsoft))
+    series = alone(lifter)
+    k_air = int(np.flatnonzero(series["dynamic_tyre_load"] <= -soft.static_tyre_load() * (1 - 1e-9))[5])
+    act = ActuatorSpec(fault=1e308, fault_onset=k_air * DT, umax=float("inf"))
+    bad = dataclasses.replace(lifter, actuator=act, sensor_noise={"body_vel": 100.0}, seed=2)
+    err = alone(bad)
+    assert isinstance(err, SimulationDiverged) and err.time == pytest.approx((k_air + 1) * DT, rel=1e-12)
+    assert_as_alone([lifter, bad, lifter])

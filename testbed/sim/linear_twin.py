@@ -226,7 +226,8 @@ class LinearTwin:
         inp = np.array([self._w[k], u, 1.0] if self._force is None else [self._w[k], u, 1.0, self._force[k]])
         Ad, Bd = self._disc[self.mode]
         nxt = Ad.dot(x) + Bd.dot(inp)
-        if self.one_sided and (nxt[self._it] > self._lift) != (self.mode == 1):
+        if self.one_sided and (nxt[self._it] > self._lift) != (self.mode == 1) and np.all(np.isfinite(nxt)):
+            # (a non-finite step, from an overflowed force, has no crossing to find: reported below)
             nxt, self.mode, crossed = split_step(self.modes, self.mode, x, inp)
             self.crossings += crossed
         if not np.all(np.isfinite(nxt)) or np.max(np.abs(nxt)) > DIVERGED_M:

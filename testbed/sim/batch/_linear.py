@@ -334,8 +334,8 @@ class LinearGroup:
         cross = (t.xt > self.lift) != self.air
         cross &= self.one_sided
         for b in np.flatnonzero(cross):
-            if not np.all(np.abs(s.x[b]) <= DIVERGED_M):
-                continue  # diverged earlier in the chunk: reported and frozen at its end
+            if not (np.all(np.abs(s.x[b]) <= DIVERGED_M) and np.all(np.isfinite(t.x[b]))):
+                continue  # diverged earlier in the chunk or now (as alone: not split): reported at its end
             inp = np.array([s.w[b], s.u[b], 1.0])
             t.x[b], mode, _ = split_step(self.modes[b], int(self.air[b]), s.x[b].copy(), inp)
             if self.ctrl is not None and not self.ctrl.hold:
