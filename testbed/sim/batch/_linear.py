@@ -260,8 +260,9 @@ class LinearGroup:
         self.Z[:, :, lay.ONE] = 1.0
         self.slots = [_Slot(z, lay, self.it) for z in self.Z]
         self.G = _Product([self._rows(b, 0) for b in range(B)], False)  # per run: its rows change with its mode
-        self.lift = np.array([md.lift for md in self.modes])
         self.one_sided = np.array([p.one_sided for p in preps])
+        # the lift-off deflection of a one-sided tyre; a two-sided one never crosses (no split test)
+        self.lift = np.where(self.one_sided, [md.lift for md in self.modes], np.inf)
         self.air = np.zeros(B, dtype=bool)
         self.n_air = 0  # runs in the air now
         self.umax = np.array([p.chain.umax for p in preps])
