@@ -112,7 +112,7 @@ def loop_bracket(cl: Loop) -> MarginBracket:
         m = _rank_one(A0, U[:, :1] * s[0], Vt[:1])
         return MarginBracket(m, m, np.nan, True, 0)
     theta = np.linspace(0.0, np.pi, PHASES)
-    counts = _rhp_count(A0[None] + np.exp(1j * theta)[:, None, None] * A1[None])[None]
+    counts = _phase_counts(A0, A1, theta)[None]
     return _bracket([A0], [A1], np.array([np.nan]), theta, counts)
 
 
@@ -343,10 +343,14 @@ def _bracket(A0s, A1s, lams, theta, counts) -> MarginBracket:
     return MarginBracket(float(lower), float(pr.upper), at, False, tested)
 
 
+def _phase_counts(A0: np.ndarray, A1: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """RHP eigenvalue counts of ``A0 + exp(j theta) A1`` at each phase: one batched eigenproblem."""
+    return _rhp_count(A0[None] + np.exp(1j * theta)[:, None, None] * A1[None])
+
+
 def _direct_counts(fam: LoopFamily, lams: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """:func:`_family_counts` by one batched eigenproblem per level (phases x N x N)."""
-    z = np.exp(1j * theta)[:, None, None]
-    return np.stack([_rhp_count(fam.A0[None] + z * fam.at(lam).A1[None]) for lam in lams])
+    """:func:`_family_counts` by :func:`_phase_counts` at each level."""
+    return np.stack([_phase_counts(fam.A0, fam.at(lam).A1, theta) for lam in lams])
 
 
 def _family_counts(fam: LoopFamily, lams: np.ndarray, theta: np.ndarray) -> np.ndarray:
